@@ -1,0 +1,83 @@
+"""Scene metrics computed from gathered 1D profiles (rank 0 holds the whole profile)."""
+from __future__ import annotations
+
+import numpy as np
+from mpi4py import MPI
+
+
+def gather_profile(fn, periodic: bool):
+    """(x, values) of a scalar Lagrange function, sorted by x, on rank 0 (None elsewhere).
+
+    On a periodic domain the duplicate end point is dropped."""
+    V = fn.function_space
+    n = V.dofmap.index_map.size_local
+    x = V.tabulate_dof_coordinates()[:n, 0]
+    v = fn.x.array[:n]
+    comm = V.mesh.comm
+    xs = comm.gather(x, root=0)
+    vs = comm.gather(v, root=0)
+    if comm.rank != 0:
+        return None, None
+    x = np.concatenate(xs)
+    v = np.concatenate(vs)
+    order = np.argsort(x, kind="stable")
+    x, v = x[order], v[order]
+    if periodic:
+        x, v = x[:-1], v[:-1]
+    return x, v
+
+
+def runs(mask: np.ndarray, periodic: bool) -> list[tuple[int, int]]:
+    """Maximal runs [start, stop) of True in mask; on a periodic domain a run may wrap."""
+    m = np.asarray(mask, dtype=bool)
+    n = m.size
+    if n == 0 or not m.any():
+        return []
+    if m.all():
+        return [(0, n)]
+    if periodic:
+        shift = int(np.argmin(m))          # start the scan at a False entry
+        mm = np.roll(m, -shift)
+    else:
+        shift, mm = 0, m
+    edges = np.diff(np.concatenate([[0], mm.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return [((s + shift) % n, (e + shift - 1) % n + 1) for s, e in zip(starts, stops)]
+
+
+def count_domains(values: np.ndarray, threshold: float, periodic: bool) -> int:
+    """Number of connected regions where values > threshold (periodic runs joined)."""
+    return len(runs(values > threshold, periodic))
+
+
+def run_widths(x: np.ndarray, mask: np.ndarray, length: float, periodic: bool) -> list[float]:
+    """Widths of the runs of mask, in units of x (node spacing times run length)."""
+    h = length / x.size if periodic else (x[-1] - x[0]) / max(x.size - 1, 1)
+    widths = []
+    for s, e in runs(mask, periodic):
+        k = (e - s) % x.size or x.size
+        widths.append(k * h)
+    return widths
+
+
+def gas_liquid(problem, profiles: dict, threshold: float) -> dict:
+    """Metrics of the gas-liquid scene: gas-rich domains (phi_g > threshold)."""
+    x, phi_g = profiles["phi_g"]
+    if x is None:
+        return {}
+    periodic = problem.scene.mesh["periodic"]
+    return {"domains": count_domains(phi_g, threshold, periodic),
+            "phi_g_min": float(phi_g.min()), "phi_g_max": float(phi_g.max())}
+
+
+SCENE_METRICS = {"gas-liquid": gas_liquid}
+
+
+def compute(problem, threshold: float) -> dict:
+    """Gather the output fields and evaluate the model's metrics (result on rank 0)."""
+    fields = problem.update_outputs()
+    periodic = problem.scene.mesh["periodic"]
+    profiles = {k: gather_profile(f, periodic) for k, f in fields.items()}
+    fn = SCENE_METRICS.get(problem.model.name)
+    out = fn(problem, profiles, threshold) if fn else {}
+    return problem.comm.bcast(out, root=0)

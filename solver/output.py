@@ -1,0 +1,119 @@
+"""What a run writes: fields.xdmf, summary.json, the progress line.
+
+summary.json is rewritten (atomically) at every output time, so that it always
+describes the run so far; its status is "running", "completed", "failed" or
+"interrupted".
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+import dolfinx
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version(), "dolfinx": dolfinx.__version__,
+           "petsc": ".".join(map(str, PETSc.Sys.getVersion())), "mpi": MPI.Get_library_version().split("\n")[0].strip()}
+    for pkg in ("fenics-basix", "fenics-ufl", "fenics-ffcx", "petsc4py", "mpi4py", "numpy", "dolfinx_mpc",
+                "adios4dolfinx"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    try:
+        import dolfinx_mpc  # noqa: F401  (version not always in metadata)
+        out.setdefault("dolfinx_mpc", "0.9.x")
+    except ImportError:
+        pass
+    return out
+
+
+class FieldWriter:
+    """fields.xdmf (+ .h5): every output field of the scene at the output times."""
+
+    def __init__(self, comm, path: Path, mesh):
+        self.path = Path(path)
+        self.file = dolfinx.io.XDMFFile(comm, str(self.path), "w")
+        self.file.write_mesh(mesh)
+
+    def write(self, fields: dict, t: float) -> None:
+        for fn in fields.values():
+            self.file.write_function(fn, t)
+        self.file.h5.flush() if hasattr(self.file, "h5") else None
+
+    def close(self):
+        self.file.close()
+
+
+def write_json(path: Path, data: dict, comm) -> None:
+    """Rank 0 writes data to path atomically (temporary file, then rename)."""
+    if comm.rank != 0:
+        return
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(_clean(data), f, indent=1)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _clean(obj):
+    """JSON without NaN: non-finite numbers become strings, numpy scalars become Python."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+class Progress:
+    """One line per report, from rank 0 only; silent when quiet."""
+
+    def __init__(self, comm, t0: float, t_end: float, quiet: bool, every_seconds: float = 1.0):
+        self.on = comm.rank == 0 and not quiet
+        self.t0, self.t_end = t0, t_end
+        self.start = time.perf_counter()
+        self.last = -1e9
+        self.every = every_seconds
+
+    def step(self, t, dt, step, newton, rejected, force=False):
+        now = time.perf_counter()
+        if not self.on or (not force and now - self.last < self.every):
+            return
+        self.last = now
+        wall = now - self.start
+        frac = (t - self.t0) / (self.t_end - self.t0)
+        # rough time to go: the remaining fraction of log-time if progress is logarithmic
+        if t > 0 and self.t0 >= 0:
+            lt = math.log(max(t, 1e-300))
+            lt_end = math.log(self.t_end)
+            lt0 = math.log(max(self.t0, dt, 1e-300))
+            frac = max(frac, (lt - lt0) / max(lt_end - lt0, 1e-300))
+        eta = wall * (1 - frac) / frac if frac > 1e-6 else float("nan")
+        eta_s = f"{eta:6.1f} s" if math.isfinite(eta) else "   ?"
+        print(f"t = {t:.4e}  dt = {dt:.2e}  step {step:6d}  newton {newton:6d}  "
+              f"rejected {rejected:4d}  wall {wall:6.1f} s  to go ~{eta_s}", flush=True)
+
+    def message(self, text):
+        if self.on:
+            print(text, flush=True)
+
+
+def command_line() -> str:
+    return " ".join(sys.argv)

@@ -1,0 +1,221 @@
+"""The discrete problem: mesh, mixed space of the scene's unknowns, periodic
+constraints, compiled forms and the assembly callbacks PETSc calls.
+
+Periodicity uses dolfinx_mpc: each sub-space of the mixed space is constrained
+(the whole mixed space cannot be located geometrically); a non-periodic scene
+gets an empty constraint so there is one assembly path. Slave rows carry a zero
+residual and a unit diagonal; the slave values are restored by back-substitution
+before every assembly and before any output.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import basix.ufl
+import dolfinx
+import dolfinx_mpc
+import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from forms.uniaxial import MODELS, Forms, Model
+from solver.scene import Scene
+
+
+@dataclass
+class Problem:
+    scene: Scene
+    model: Model
+    mesh: dolfinx.mesh.Mesh
+    W: dolfinx.fem.FunctionSpace            # mixed space of the unknowns
+    mpc: dolfinx_mpc.MultiPointConstraint
+    u: dolfinx.fem.Function                 # state (on mpc.function_space)
+    u_t: dolfinx.fem.Function               # its time derivative
+    shift: dolfinx.fem.Constant             # a in dF/du + a dF/du_t
+    constants: dict
+    forms: Forms
+    residual: dolfinx.fem.Form
+    jacobian: dolfinx.fem.Form
+    energy: dolfinx.fem.Form
+    totals: dict
+    sub_maps: list                          # per field: dofs of W owned+ghost
+    outputs: dict = field(default_factory=dict)   # name -> (Function, Expression)
+    positivity: dict = field(default_factory=dict)  # name -> (Function, Expression), must stay > 0
+    assemblies: dict = field(default_factory=lambda: {"residual": 0, "jacobian": 0})
+
+    @property
+    def comm(self):
+        return self.mesh.comm
+
+    @property
+    def V(self):
+        return self.mpc.function_space
+
+    # -- vectors and state ---------------------------------------------------
+    def create_vector(self) -> PETSc.Vec:
+        im = self.V.dofmap.index_map
+        return dolfinx.la.create_petsc_vector(im, self.V.dofmap.index_map_bs)
+
+    def create_matrix(self) -> PETSc.Mat:
+        return dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=[], diagval=1.0)
+
+    def initialize_algebraic(self) -> int:
+        """Solve the algebraic equations (potentials, damage) for the algebraic fields,
+        the evolving fields held at their current values: a consistent start for the DAE.
+        Returns the number of Newton iterations."""
+        model, W = self.model, self.W
+        v = ufl.TestFunction(W)
+        keep = ufl.as_vector([v[i] if f in model.algebraic else 0 for i, f in enumerate(model.fields)])
+        u0 = dolfinx.fem.Function(self.V)
+        u0.x.array[:] = self.u.x.array
+        comps = [i for i, f in enumerate(model.fields) if f not in model.algebraic]
+        hold = sum((self.u[i] - u0[i]) * v[i] * ufl.dx for i in comps)
+        R = ufl.replace(self.forms.residual, {v: keep}) + hold
+        jac = ufl.derivative(R, self.u, ufl.TrialFunction(W))
+        Rf, Jf = dolfinx.fem.form(R), dolfinx.fem.form(jac)
+        x = self.create_vector()
+        self.get_state(x)
+        F, A = self.create_vector(), dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=[], diagval=1.0)
+
+        def fun(snes, x, F):
+            self.set_state(x)
+            with F.localForm() as f:
+                f.set(0.0)
+            dolfinx_mpc.assemble_vector(Rf, self.mpc, b=F)
+            F.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+        def jacf(snes, x, J, P):
+            self.set_state(x)
+            dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=[], diagval=1.0, A=P)
+
+        snes = PETSc.SNES().create(self.comm)
+        snes.setOptionsPrefix("ppf_init_")
+        snes.setFunction(fun, F)
+        snes.setJacobian(jacf, A, A)
+        snes.setTolerances(rtol=1e-12, atol=1e-12, max_it=50)
+        snes.getKSP().setType("preonly")
+        pc = snes.getKSP().getPC()
+        pc.setType("lu")
+        pc.setFactorSolverType("mumps")
+        snes.setFromOptions()
+        snes.solve(None, x)
+        its, reason = snes.getIterationNumber(), snes.getConvergedReason()
+        self.set_state(x)
+        snes.destroy()
+        if reason < 0:
+            raise RuntimeError(f"could not solve the algebraic equations at the initial state (SNES reason {reason})")
+        return its
+
+    def n_owned(self):
+        return self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
+
+    def set_state(self, x: PETSc.Vec, fn: dolfinx.fem.Function | None = None) -> None:
+        """Copy the owned entries of x into fn (default u), update ghosts and slaves."""
+        fn = self.u if fn is None else fn
+        n = self.n_owned()
+        fn.x.array[:n] = x.getArray(readonly=True)[:n]
+        fn.x.scatter_forward()
+        self.mpc.backsubstitution(fn)
+
+    def get_state(self, x: PETSc.Vec) -> None:
+        n = self.n_owned()
+        x.getArray()[:n] = self.u.x.array[:n]
+
+    # -- PETSc TS callbacks ----------------------------------------------------
+    def ifunction(self, ts, t, x, xdot, F):
+        self.set_state(x)
+        self.set_state(xdot, self.u_t)
+        with F.localForm() as f_local:
+            f_local.set(0.0)
+        dolfinx_mpc.assemble_vector(self.residual, self.mpc, b=F)
+        F.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.assemblies["residual"] += 1
+
+    def ijacobian(self, ts, t, x, xdot, a, A, P):
+        self.set_state(x)
+        self.set_state(xdot, self.u_t)
+        self.shift.value = a
+        dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=[], diagval=1.0, A=P)
+        if A != P:
+            A.assemble()
+        self.assemblies["jacobian"] += 1
+        return True
+
+    # -- scalar quantities ---------------------------------------------------------
+    def scalar(self, form: dolfinx.fem.Form) -> float:
+        return self.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
+
+    def free_energy(self) -> float:
+        return self.scalar(self.energy)
+
+    def conserved(self) -> dict:
+        return {k: self.scalar(f) for k, f in self.totals.items()}
+
+    def field_dofs(self, name: str) -> np.ndarray:
+        return self.sub_maps[self.model.fields.index(name)]
+
+    def update_outputs(self) -> dict:
+        for fn, expr in self.outputs.values():
+            fn.interpolate(expr)
+        return {k: fn for k, (fn, _) in self.outputs.items()}
+
+
+def make_mesh(scene: Scene, comm) -> dolfinx.mesh.Mesh:
+    x0, x1 = scene.mesh["domain"]
+    return dolfinx.mesh.create_interval(comm, scene.mesh["cells"], [x0, x1])
+
+
+def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = None) -> Problem:
+    """Everything that is created once: spaces, constraints, compiled forms."""
+    model = MODELS[scene.model]
+    mesh = make_mesh(scene, comm) if mesh is None else mesh
+    degree = scene.mesh["degree"]
+    el = basix.ufl.element("Lagrange", mesh.basix_cell(), degree)
+    W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([el] * len(model.fields)))
+
+    mpc = dolfinx_mpc.MultiPointConstraint(W)
+    if scene.mesh["periodic"]:
+        x0, x1 = scene.mesh["domain"]
+        length = x1 - x0
+
+        def slave(x):
+            return np.isclose(x[0], x1, atol=1e-10 * length)
+
+        def to_master(x):
+            out = x.copy()
+            out[0] = x[0] - length
+            return out
+
+        for i in range(len(model.fields)):
+            mpc.create_periodic_constraint_geometrical(W.sub(i), slave, to_master, [])
+    mpc.finalize()
+    V = mpc.function_space
+
+    u = dolfinx.fem.Function(V, name="state")
+    u_t = dolfinx.fem.Function(V, name="state_t")
+    shift = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
+    constants = {k: dolfinx.fem.Constant(mesh, PETSc.ScalarType(v)) for k, v in scene.parameters.items()}
+
+    forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), constants,
+                        terms=scene.energy_terms)
+    du = ufl.TrialFunction(W)
+    jac = ufl.derivative(forms.residual, u, du) + shift * ufl.derivative(forms.residual, u_t, du)
+
+    sub_maps = [W.sub(i).collapse()[1] for i in range(len(model.fields))]
+    problem = Problem(
+        scene=scene, model=model, mesh=mesh, W=W, mpc=mpc, u=u, u_t=u_t, shift=shift,
+        constants=constants, forms=forms,
+        residual=dolfinx.fem.form(forms.residual), jacobian=dolfinx.fem.form(jac),
+        energy=dolfinx.fem.form(forms.energy),
+        totals={k: dolfinx.fem.form(f) for k, f in forms.totals.items()},
+        sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps])
+
+    V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", degree))
+    for name, expr in forms.outputs.items():
+        fn = dolfinx.fem.Function(V1, name=name)
+        problem.outputs[name] = (fn, dolfinx.fem.Expression(expr, V1.element.interpolation_points()))
+    for name, expr in forms.positive.items():
+        fn = dolfinx.fem.Function(V1, name=name)
+        problem.positivity[name] = (fn, dolfinx.fem.Expression(expr, V1.element.interpolation_points()))
+    return problem

@@ -1,0 +1,291 @@
+"""The driver: scene -> problem -> time loop -> fields.xdmf, checkpoints, summary.json."""
+from __future__ import annotations
+
+import fcntl
+import math
+import os
+import shutil
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from solver import checkpoint, metrics, output, stepping
+from solver.initial import initial_values, interpolate_fields, perturbation
+from solver.problem import build
+from solver.scene import Scene, validate
+
+
+class RunFailure(RuntimeError):
+    """A run that cannot go on; the message says what, where and when."""
+
+
+class OutputLock:
+    """An exclusive lock on the output directory, held by rank 0 for the whole run."""
+
+    def __init__(self, outdir: Path, comm):
+        self.comm, self.fd = comm, None
+        err = None
+        if comm.rank == 0:
+            outdir.mkdir(parents=True, exist_ok=True)
+            self.fd = os.open(outdir / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+            try:
+                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                os.ftruncate(self.fd, 0)
+                os.write(self.fd, f"{os.getpid()}\n".encode())
+            except BlockingIOError:
+                err = f"output directory {outdir} is in use by another run; refusing to write into it"
+        err = comm.bcast(err, root=0)
+        if err:
+            raise RunFailure(err)
+
+    def release(self):
+        if self.fd is not None:
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+
+
+class Interrupt:
+    """SIGINT/SIGTERM set a flag; the time loop checkpoints and stops at the next step."""
+
+    def __init__(self):
+        self.signum = 0
+        self._old = {}
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._old[s] = signal.signal(s, self._handler)
+
+    def _handler(self, signum, frame):
+        self.signum = signum
+
+    def requested(self, comm) -> int:
+        return comm.allreduce(self.signum, op=MPI.MAX)
+
+    def restore(self):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _clear_previous_run(outdir: Path, comm) -> None:
+    if comm.rank == 0:
+        for p in list(outdir.glob("fields*.xdmf")) + list(outdir.glob("fields*.h5")):
+            p.unlink()
+        shutil.rmtree(outdir / "checkpoints", ignore_errors=True)
+        for name in ("summary.json", "scene.json"):
+            (outdir / name).unlink(missing_ok=True)
+    comm.barrier()
+
+
+def _locate_bad(problem, t, step) -> str | None:
+    """Check the positive quantities and NaNs at the nodes; describe the first violation."""
+    bad = None
+    n = problem.n_owned()
+    if not np.all(np.isfinite(problem.u.x.array[:n])):
+        i = int(np.flatnonzero(~np.isfinite(problem.u.x.array[:n]))[0])
+        bad = (0.0, f"non-finite value in the solution (local dof {i})")
+    else:
+        V = next(iter(problem.outputs.values()))[0].function_space
+        nloc = V.dofmap.index_map.size_local
+        xs = V.tabulate_dof_coordinates()[:nloc, 0]
+        for name, (fn, expr) in problem.positivity.items():
+            fn.interpolate(expr)
+            vals = fn.x.array[:nloc]
+            if vals.size and vals.min() <= 0:
+                i = int(np.argmin(vals))
+                bad = (float(vals[i]), f"{name} = {vals[i]:.3e} <= 0 at x = {xs[i]:.6f}")
+                break
+    found = problem.comm.allgather(bad)
+    for b in found:
+        if b is not None:
+            return f"{b[1]} at t = {t:.6e} (step {step})"
+    return None
+
+
+def run(scene: Scene, outdir: Path, restart: str | None = None, quiet: bool = False,
+        comm=MPI.COMM_WORLD) -> int:
+    """Run a scene; returns the exit status (0 completed, 1 failed, 128+signal interrupted)."""
+    outdir = Path(outdir).resolve()
+    wall0 = time.perf_counter()
+    lock = OutputLock(outdir, comm)
+    interrupt = Interrupt()
+    try:
+        return _run(scene, outdir, restart, quiet, comm, wall0, interrupt)
+    finally:
+        interrupt.restore()
+        lock.release()
+
+
+def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
+    progress = output.Progress(comm, scene.time["t0"], scene.time["t_end"], quiet)
+    prev = {}
+    if restart is not None:
+        ckpt = checkpoint.locate(restart)
+        meta = checkpoint.read_meta(ckpt)
+        mesh = checkpoint.read_mesh(ckpt, comm)
+        problem = build(scene, comm, mesh)
+        checkpoint.read_state(problem, ckpt)
+        t, dt = meta["t"], meta["dt"]
+        base = meta["counts"]
+        segment = meta.get("segment", 0) + 1
+        if (outdir / "summary.json").is_file():
+            import json
+            prev = json.loads((outdir / "summary.json").read_text())
+        start_totals = meta.get("start_totals")
+        progress.message(f"restart from {ckpt} at t = {t:.6e} (step {base['steps']}) on {comm.size} rank(s)")
+    else:
+        _clear_previous_run(outdir, comm)
+        problem = build(scene, comm)
+        eta = perturbation(scene.initial, scene.mesh["domain"], comm, scene.mesh["periodic"])
+        interpolate_fields(problem, initial_values(scene, eta))
+        problem.initialize_algebraic()
+        t, dt = scene.time["t0"], scene.solver["dt0"]
+        base = {"steps": 0, "rejected": 0, "snes_failures": 0, "newton_iterations": 0,
+                "linear_iterations": 0}
+        segment = 0
+        start_totals = problem.conserved()
+
+    t_end = scene.time["t_end"]
+    out_times = [s for s in scene.output_times() if s > t * (1 + 1e-12) or (restart is None and s == t)]
+    fields_name = "fields.xdmf" if segment == 0 else f"fields.r{segment}.xdmf"
+    writer = output.FieldWriter(comm, outdir / fields_name, problem.mesh)
+    output.write_json(outdir / "scene.json", scene.as_dict(), comm)
+
+    keep_t = (lambda rows: [r for r in rows if r[0] <= t]) if restart else (lambda rows: [])
+    energy_rows = keep_t(prev.get("free_energy", []))
+    metric_rows = [m for m in prev.get("metrics", []) if restart and m["t"] <= t]
+    fields_files = [f for f in prev.get("fields_files", [])] + [fields_name]
+    threshold = scene.metrics["threshold"]
+
+    summary = {
+        "scene": scene.name, "model": scene.model, "status": "running",
+        "parameters": scene.parameters, "energy_terms": scene.energy_terms,
+        "scene_resolved": scene.as_dict(), "versions": output.versions(),
+        "command": output.command_line(), "ranks": comm.size,
+        "output_dir": str(outdir), "fields_files": fields_files,
+    }
+
+    def record_output(t_out):
+        fields = problem.update_outputs()
+        writer.write(fields, t_out)
+        m = metrics.compute(problem, threshold)
+        m["t"] = t_out
+        metric_rows.append(m)
+
+    def write_summary(status, ts=None, reason=None, extra=None):
+        c = dict(base) if ts is None else _totals(base, stepping.counts(ts))
+        totals_end = problem.conserved()
+        drift = {k: (totals_end[k] - start_totals[k]) / max(abs(start_totals[k]), 1e-300)
+                 for k in totals_end}
+        summary.update({
+            "status": status, "reason": reason, "t_final": t_now[0], "dt_last": dt_now[0],
+            **c, "residual_assemblies": problem.assemblies["residual"] + base.get("residual_assemblies", 0),
+            "jacobian_assemblies": problem.assemblies["jacobian"] + base.get("jacobian_assemblies", 0),
+            "wall_time": time.perf_counter() - wall0 + prev.get("wall_time", 0.0) * bool(restart),
+            "conserved": {"start": start_totals, "end": totals_end, "relative_drift": drift},
+            "free_energy": energy_rows, "metrics": metric_rows,
+            "last_checkpoint": last_ckpt[0],
+        })
+        if extra:
+            summary.update(extra)
+        output.write_json(outdir / "summary.json", summary, comm)
+
+    t_now, dt_now, last_ckpt = [t], [dt], [None]
+
+    x = problem.create_vector()
+    problem.get_state(x)
+    ts = stepping.make_ts(problem, x, t, dt)
+    ts.setStepNumber(base["steps"])
+
+    def do_checkpoint():
+        meta = {"t": t_now[0], "dt": dt_now[0], "segment": segment, "scene": scene.as_dict(),
+                "counts": {**_totals(base, stepping.counts(ts)),
+                           "residual_assemblies": problem.assemblies["residual"] + base.get("residual_assemblies", 0),
+                           "jacobian_assemblies": problem.assemblies["jacobian"] + base.get("jacobian_assemblies", 0)},
+                "start_totals": start_totals, "ranks": comm.size}
+        meta["counts"]["steps"] = ts.getStepNumber()
+        path = checkpoint.write(problem, outdir, meta, keep=scene.checkpoint["keep"])
+        last_ckpt[0] = str(path)
+
+    if restart is None:
+        energy_rows.append([t, problem.free_energy()])
+        if out_times and out_times[0] == t:
+            record_output(t)
+            out_times.pop(0)
+        do_checkpoint()
+    write_summary("running", ts)
+
+    cp = scene.checkpoint
+    last_cp_step, last_cp_wall = ts.getStepNumber(), time.perf_counter()
+    y = x.duplicate()
+    status, reason, code = "completed", None, 0
+    try:
+        while t < t_end * (1 - 1e-12):
+            sig = interrupt.requested(comm)
+            if sig:
+                status, reason, code = "interrupted", f"signal {signal.Signals(sig).name} at t = {t:.6e}", 128 + sig
+                do_checkpoint()
+                break
+            dt = ts.getTimeStep()
+            if t + dt > t_end:
+                ts.setTimeStep(t_end - t)
+            t_prev = t
+            ts.step()
+            reason_ts = ts.getConvergedReason()
+            t = ts.getTime()
+            if reason_ts < 0:
+                raise RunFailure(f"time stepping failed ({_ts_reason(reason_ts)}) at t = {t:.6e}, "
+                                 f"step {ts.getStepNumber()}, dt = {ts.getTimeStep():.3e}")
+            problem.set_state(x)
+            bad = _locate_bad(problem, t, ts.getStepNumber())
+            if bad:
+                raise RunFailure(f"bound violated: {bad}")
+            t_now[0], dt_now[0] = t, ts.getTimeStep()
+            energy_rows.append([t, problem.free_energy()])
+            while out_times and out_times[0] <= t * (1 + 1e-12):
+                t_out = out_times.pop(0)
+                if t_out < t:
+                    ts.interpolate(max(t_out, t_prev), y)
+                    problem.set_state(y)
+                record_output(t_out)
+                problem.set_state(x)
+                write_summary("running", ts)
+            c = stepping.counts(ts)
+            progress.step(t, ts.getTimeStep(), c["steps"], c["newton_iterations"] + base["newton_iterations"],
+                          c["rejected"] + base["rejected"])
+            now = time.perf_counter()
+            due = (cp["every_steps"] and ts.getStepNumber() - last_cp_step >= cp["every_steps"]) or \
+                  (cp["every_seconds"] and now - last_cp_wall >= cp["every_seconds"])
+            if comm.allreduce(bool(due), op=MPI.LOR):
+                do_checkpoint()
+                last_cp_step, last_cp_wall = ts.getStepNumber(), now
+        else:
+            do_checkpoint()
+    except (RunFailure, PETSc.Error) as e:
+        status, reason, code = "failed", str(e), 1
+        progress.on = comm.rank == 0
+        progress.message(f"run failed: {reason}\nlast good checkpoint: {last_ckpt[0]}")
+    finally:
+        writer.close()
+    c = stepping.counts(ts)
+    progress.step(t_now[0], dt_now[0], c["steps"], c["newton_iterations"] + base["newton_iterations"],
+                  c["rejected"] + base["rejected"], force=True)
+    write_summary(status, ts, reason)
+    progress.message(f"{status}: t = {t_now[0]:.6e}, {summary['steps']} steps "
+                     f"({summary['rejected']} rejected), {summary['newton_iterations']} Newton iterations, "
+                     f"{summary['wall_time']:.1f} s; output in {outdir}")
+    ts.destroy()
+    return code
+
+
+def _totals(base: dict, c: dict) -> dict:
+    out = {k: base.get(k, 0) + v for k, v in c.items()}
+    out["steps"] = c["steps"]  # the TS step counter continues from the checkpoint
+    return out
+
+
+def _ts_reason(r: int) -> str:
+    names = {v: k for k, v in vars(PETSc.TS.ConvergedReason).items() if isinstance(v, int)}
+    return names.get(r, str(r))

@@ -1,0 +1,294 @@
+"""Scenes: TOML files in run/, loaded and validated before anything is computed.
+
+A scene names its model (which fields and energy terms it uses), the paper's
+dimensionless parameters under the paper's names, the mesh, a seeded initial
+condition, the time span and output times, and solver settings. Every error
+names the key and the allowed range, and is raised before any output exists.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from forms.uniaxial import MODELS
+
+RUN_DIR = Path(__file__).resolve().parent.parent / "run"
+DEFAULT_SCENE = "gas-liquid"
+
+
+class SceneError(ValueError):
+    """Bad scene input: the message names the key and what is allowed."""
+
+
+def _open(lo, hi):
+    return lambda v: lo < v < hi, f"in ({lo}, {hi})"
+
+
+def _ge(lo):
+    return lambda v: v >= lo, f">= {lo}"
+
+
+def _gt(lo):
+    return lambda v: v > lo, f"> {lo}"
+
+
+_ANY = (lambda v: math.isfinite(v), "a finite number")
+
+#: the paper's dimensionless groups: name -> (allowed range, meaning)
+PARAMETERS = {
+    "phi0": (_open(0, 1), "relaxed porosity phi_0"),
+    "phi_star": (_ANY, "initial precompression phi^* (phi = phi0 - |phi_star|)"),
+    "S0": (_open(0, 1), "initial gas saturation"),
+    "Theta": (_open(0, 1), "residual stiffness in g(d)"),
+    "Mr": (_gt(0), "gas/liquid mobility ratio M_r"),
+    "D": (_gt(0), "deformability E_mix/G"),
+    "varsigma": (_ge(0), "bulk/shear modulus ratio K/G"),
+    "chi_gl": (_ANY, "gas-liquid interaction chi_gl"),
+    "chi_gs": (_ANY, "gas-solid interaction chi_gs"),
+    "Gamma1": (_ge(0), "interfacial coefficient Gamma_1"),
+    "Gamma2": (_ge(0), "interfacial coefficient Gamma_2"),
+    "Gamma3": (_ge(0), "interfacial coefficient Gamma_3"),
+    "kappa_c": (_gt(0), "cohesion kappa_c"),
+    "Lambda_d": (_ge(0), "damage length Lambda_d = l_d^2/L^2"),
+    "Q0": (_ANY, "imposed mixture flux Q_0"),
+}
+
+#: section -> key -> (type, default (None = required), check or None)
+SCHEMA: dict[str, dict[str, tuple]] = {
+    "": {"name": (str, None, None), "description": (str, "", None), "model": (str, None, None),
+         "energy_terms": (list, [], None)},
+    "mesh": {"cells": (int, 1000, _gt(0)), "domain": (list, [0.0, 1.0], None),
+             "degree": (int, 1, _open(0, 4)), "periodic": (bool, True, None)},
+    "initial": {"phi_g": (float, None, None), "amplitude": (float, 0.01, _ge(0)),
+                "spectrum": (str, "white", None), "grid": (int, 1000, _gt(1)),
+                "modes": (int, 50, _gt(0)), "seed": (int, 1, _ge(0))},
+    "time": {"t0": (float, 0.0, _ge(0)), "t_end": (float, None, None),
+             "outputs": (int, 20, _gt(0)), "spacing": (str, "log", None),
+             "first_output": (float, 1e-5, _gt(0)), "output_times": (list, [], None)},
+    "solver": {"ts_type": (str, "bdf", None), "order": (int, 2, _open(0, 7)),
+               "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
+               "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
+               "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
+               "petsc": (dict, {}, None)},
+    "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),
+                   "keep": (int, 2, _gt(0))},
+    "metrics": {"threshold": (float, 0.5, _open(0, 1))},
+}
+_CHOICES = {("initial", "spectrum"): ("white", "modes"), ("time", "spacing"): ("log", "linear"),
+            ("solver", "ts_type"): ("bdf", "beuler", "cn", "arkimex", "rosw")}
+
+
+@dataclass
+class Scene:
+    """A validated scene: plain data (sections as dicts) plus where it came from."""
+
+    name: str
+    model: str
+    description: str
+    energy_terms: list
+    parameters: dict
+    mesh: dict
+    initial: dict
+    time: dict
+    solver: dict
+    checkpoint: dict
+    metrics: dict
+    source: str
+
+    def output_times(self) -> list[float]:
+        t = self.time
+        if t["output_times"]:
+            return sorted(float(x) for x in t["output_times"])
+        n, t0, t1 = t["outputs"], t["t0"], t["t_end"]
+        if t["spacing"] == "linear" or n == 1:
+            return [t0 + (t1 - t0) * (i + 1) / n for i in range(n)]
+        a = max(t["first_output"], t0 + 1e-300)
+        if a >= t1:
+            return [t1]
+        return [a * (t1 / a) ** (i / (n - 1)) for i in range(n)]
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "model": self.model, "description": self.description,
+                "energy_terms": self.energy_terms, "parameters": self.parameters,
+                "mesh": self.mesh, "initial": self.initial, "time": self.time,
+                "solver": self.solver, "checkpoint": self.checkpoint, "metrics": self.metrics,
+                "source": self.source}
+
+
+def available() -> dict[str, Path]:
+    """Built-in scenes: name -> file."""
+    return {p.stem: p for p in sorted(RUN_DIR.glob("*.toml"))}
+
+
+def resolve_path(name_or_path: str | None) -> Path:
+    if name_or_path is None:
+        name_or_path = DEFAULT_SCENE
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise SceneError(f"scene file {p} does not exist")
+        return p
+    scenes = available()
+    if name_or_path not in scenes:
+        raise SceneError(f"unknown scene '{name_or_path}'; built-in scenes: {', '.join(scenes)}")
+    return scenes[name_or_path]
+
+
+def parse_set(items: list[str]) -> list[tuple[str, Any]]:
+    """--set key=value (key: 'section.key' or a parameter name); value parsed as TOML."""
+    out = []
+    for item in items or []:
+        if "=" not in item:
+            raise SceneError(f"--set {item!r}: expected key=value")
+        key, raw = (s.strip() for s in item.split("=", 1))
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        out.append((key, value))
+    return out
+
+
+def _apply_set(data: dict, key: str, value):
+    if "." in key:
+        section, sub = key.split(".", 1)
+        if section not in SCHEMA and section != "parameters":
+            raise SceneError(f"--set {key}: unknown section '{section}'")
+        target = data.setdefault(section, {})
+        if section == "solver" and sub.startswith("petsc."):
+            target.setdefault("petsc", {})[sub[len("petsc."):]] = value
+            return
+        target[sub] = value
+    elif key in PARAMETERS:
+        data.setdefault("parameters", {})[key] = value
+    elif key in SCHEMA[""]:
+        data[key] = value
+    else:
+        raise SceneError(f"--set {key}: unknown key (use section.key, e.g. mesh.cells, "
+                         f"or a parameter name: {', '.join(PARAMETERS)})")
+
+
+def _coerce(where: str, typ, value):
+    if typ is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if typ is float and isinstance(value, float) or isinstance(value, typ) and not (
+            typ is int and isinstance(value, bool)):
+        return value
+    raise SceneError(f"{where}: expected {typ.__name__}, got {type(value).__name__} ({value!r})")
+
+
+def _check(where, check, value):
+    if check is not None:
+        ok, allowed = check
+        if not ok(value):
+            raise SceneError(f"{where} = {value!r} is out of range: must be {allowed}")
+
+
+def load(name_or_path: str | None = None, overrides: list[str] | None = None) -> Scene:
+    path = resolve_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
+    for key, value in parse_set(overrides or []):
+        _apply_set(data, key, value)
+    return validate(data, source=str(path))
+
+
+def validate(data: dict, source: str = "<dict>") -> Scene:
+    data = copy.deepcopy(data)
+    out: dict[str, Any] = {}
+    sections = set(SCHEMA) - {""} | {"parameters"}
+    for key in data:
+        if key not in SCHEMA[""] and key not in sections:
+            raise SceneError(f"unknown key '{key}' (allowed: {', '.join(sorted(set(SCHEMA['']) | sections))})")
+    for key, (typ, default, check) in SCHEMA[""].items():
+        if key not in data:
+            if default is None:
+                raise SceneError(f"missing required key '{key}'")
+            out[key] = copy.deepcopy(default)
+        else:
+            out[key] = _coerce(key, typ, data[key])
+    if out["model"] not in MODELS:
+        raise SceneError(f"model = {out['model']!r}: unknown model; known: {', '.join(MODELS)}")
+    model = MODELS[out["model"]]
+
+    for section, spec in SCHEMA.items():
+        if not section:
+            continue
+        given = data.get(section, {})
+        if not isinstance(given, dict):
+            raise SceneError(f"[{section}] must be a table")
+        for key in given:
+            if key not in spec:
+                raise SceneError(f"unknown key '{section}.{key}' (allowed: {', '.join(spec)})")
+        sec = {}
+        for key, (typ, default, check) in spec.items():
+            where = f"{section}.{key}"
+            if key in given:
+                value = _coerce(where, typ, given[key])
+            elif default is None:
+                raise SceneError(f"missing required key '{where}'")
+            else:
+                value = copy.deepcopy(default)
+            _check(where, check, value)
+            if (section, key) in _CHOICES and value not in _CHOICES[(section, key)]:
+                raise SceneError(f"{where} = {value!r}: must be one of {', '.join(_CHOICES[(section, key)])}")
+            sec[key] = value
+        out[section] = sec
+
+    params = data.get("parameters", {})
+    if not isinstance(params, dict):
+        raise SceneError("[parameters] must be a table")
+    for key in params:
+        if key not in PARAMETERS:
+            raise SceneError(f"unknown parameter 'parameters.{key}' (the paper's names: {', '.join(PARAMETERS)})")
+        if key not in model.parameters:
+            raise SceneError(f"parameters.{key} is not used by model '{model.name}' "
+                             f"(it uses: {', '.join(model.parameters)})")
+    resolved = {}
+    for key in model.parameters:
+        where = f"parameters.{key}"
+        if key not in params:
+            raise SceneError(f"missing required parameter '{where}' ({PARAMETERS[key][1]})")
+        value = _coerce(where, float, params[key])
+        _check(where, PARAMETERS[key][0], value)
+        resolved[key] = value
+    out["parameters"] = resolved
+
+    terms = out["energy_terms"] or list(model.terms)
+    from forms.energy import TERMS
+    for t in terms:
+        if t not in TERMS:
+            raise SceneError(f"energy_terms: unknown term {t!r}; known: {', '.join(TERMS)}")
+    out["energy_terms"] = terms
+
+    _check_cross(out, model)
+    return Scene(source=source, **out)
+
+
+def _check_cross(s: dict, model) -> None:
+    mesh, time, init, p = s["mesh"], s["time"], s["initial"], s["parameters"]
+    dom = mesh["domain"]
+    if len(dom) != 2 or not all(isinstance(x, (int, float)) for x in dom) or not dom[1] > dom[0]:
+        raise SceneError(f"mesh.domain = {dom!r}: must be [x0, x1] with x1 > x0")
+    mesh["domain"] = [float(x) for x in dom]
+    if model.periodic_only and not mesh["periodic"]:
+        raise SceneError(f"mesh.periodic = false: model '{model.name}' is set on a periodic domain")
+    if not time["t_end"] > time["t0"]:
+        raise SceneError(f"time.t_end = {time['t_end']!r}: the time span ends before it starts "
+                         f"(must be > time.t0 = {time['t0']})")
+    for x in time["output_times"]:
+        if not isinstance(x, (int, float)) or not time["t0"] < x <= time["t_end"]:
+            raise SceneError(f"time.output_times: {x!r} is not in (t0, t_end] = ({time['t0']}, {time['t_end']}]")
+    # the initial gas fraction must lie strictly inside (0, porosity)
+    porosity = 1.0 if "phi0" not in p else p["phi0"] - abs(p.get("phi_star", 0.0))
+    mean, amp = init["phi_g"], init["amplitude"]
+    if not 0 < mean - amp or not mean + amp < porosity:
+        raise SceneError(f"initial.phi_g = {mean} with initial.amplitude = {amp}: the initial gas fraction "
+                         f"must stay in (0, {porosity:g}) (the porosity), it spans "
+                         f"[{mean - amp:g}, {mean + amp:g}]")

@@ -1,0 +1,92 @@
+"""PETSc TS/SNES set-up: implicit adaptive time stepping of the DAE F(t, u, u_t) = 0.
+
+Defaults (all overridable from the scene's [solver.petsc] table or the PETSc
+command line, e.g. -ts_bdf_order 3 -snes_monitor):
+  TS bdf (order 2) with the basic adaptor; the algebraic fields (potentials,
+  damage) are kept out of the error norm with atol = -inf, rtol = 0;
+  SNES newtonls with a backtracking line search; KSP preonly + LU (MUMPS).
+A step whose Newton solve fails (or meets a NaN) is rejected and retried with
+a smaller step; it is never accepted.
+"""
+from __future__ import annotations
+
+import numpy as np
+from petsc4py import PETSc
+
+DEFAULT_OPTIONS = {
+    "ts_adapt_type": "basic",
+    "ts_adapt_scale_solve_failed": 0.25,
+    "ts_max_snes_failures": -1,
+    "ts_max_reject": -1,
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "bt",
+    "snes_rtol": 1e-10,
+    "snes_atol": 1e-12,
+    "snes_stol": 1e-14,
+    "snes_max_it": 20,
+    "ksp_type": "preonly",
+    "pc_type": "lu",
+    "pc_factor_mat_solver_type": "mumps",
+}
+
+PREFIX = "ppf_"
+
+
+def _set_options(options: dict, prefix: str) -> None:
+    opts = PETSc.Options()
+    for k, v in options.items():
+        key = prefix + k.lstrip("-")
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        opts[key] = v
+
+
+def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
+    s = problem.scene.solver
+    comm = problem.comm
+    options = dict(DEFAULT_OPTIONS)
+    options["ts_adapt_dt_min"] = s["dt_min"]
+    if s["dt_max"] > 0:
+        options["ts_adapt_dt_max"] = s["dt_max"]
+    if s["ts_type"] == "bdf":
+        options["ts_bdf_order"] = s["order"]
+    options.update(s["petsc"])
+    _set_options(options, PREFIX)
+
+    ts = PETSc.TS().create(comm)
+    ts.setOptionsPrefix(PREFIX)
+    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+    ts.setEquationType(PETSc.TS.EquationType.DAE_IMPLICIT_INDEX1)
+    ts.setType(s["ts_type"])
+    F = problem.create_vector()
+    A = problem.create_matrix()
+    ts.setIFunction(problem.ifunction, F)
+    ts.setIJacobian(problem.ijacobian, A, A)
+    ts.setTime(t0)
+    ts.setTimeStep(dt)
+    ts.setMaxTime(problem.scene.time["t_end"])
+    ts.setMaxSteps(s["max_steps"])
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+
+    # time-error norm over the evolving fields only
+    rtol, atol = x.duplicate(), x.duplicate()
+    rtol.set(s["rtol"])
+    atol.set(s["atol"])
+    n = problem.n_owned()
+    r, a = rtol.getArray(), atol.getArray()
+    for name in problem.model.algebraic:
+        dofs = problem.field_dofs(name)
+        dofs = dofs[dofs < n]
+        r[dofs] = 0.0
+        a[dofs] = -np.inf
+    ts.setTolerances(rtol=rtol, atol=atol)
+    ts.setFromOptions()
+    ts.setSolution(x)
+    return ts
+
+
+def counts(ts) -> dict:
+    return {"steps": ts.getStepNumber(), "rejected": ts.getStepRejections(),
+            "snes_failures": ts.getSNESFailures(),
+            "newton_iterations": ts.getSNESIterations(),
+            "linear_iterations": ts.getKSPIterations()}
