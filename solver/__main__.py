@@ -24,6 +24,13 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", "-q", action="store_true", help="no progress output")
 
     sub.add_parser("scenes", help="list the built-in scenes", description="List the built-in scenes.")
+
+    pl = sub.add_parser("plot", help="plot a run's profiles and energy",
+                        description="Write profiles.png (fields at the output times, light to dark) and "
+                                    "energy.png (free energy and metrics) into OUTPUT_DIR.")
+    pl.add_argument("output_dir", type=Path)
+    pl.add_argument("--fields", nargs="+", help="field names (default: all but the potentials)")
+    pl.add_argument("--times", nargs="+", type=float, help="output times to show (nearest written)")
     return ap
 
 
@@ -43,6 +50,16 @@ def main(argv=None) -> int:
                 print(f"{name:20s} {s.description}" + ("   (default)" if name == scenes.DEFAULT_SCENE else ""))
             except scenes.SceneError as e:
                 print(f"{name:20s} INVALID: {e}")
+        return 0
+
+    if args.command == "plot":
+        from solver import plot
+        if not (args.output_dir / "summary.json").is_file():
+            print(f"error: {args.output_dir} is not a run's output directory (no summary.json)", file=sys.stderr)
+            return 2
+        for png in (plot.profiles(args.output_dir, args.fields, args.times), plot.energy(args.output_dir)):
+            if png:
+                print(png)
         return 0
 
     # validate everything before importing PETSc or creating any output

@@ -39,20 +39,24 @@ def versions() -> dict:
 
 
 class FieldWriter:
-    """fields.xdmf (+ .h5): every output field of the scene at the output times."""
+    """fields.xdmf (+ .h5): every output field of the scene at the output times.
+
+    The file is reopened in append mode for each output time and closed again, so
+    that what has been written is complete on disk (HDF5 metadata flushed) if the
+    run is killed later."""
 
     def __init__(self, comm, path: Path, mesh):
-        self.path = Path(path)
-        self.file = dolfinx.io.XDMFFile(comm, str(self.path), "w")
-        self.file.write_mesh(mesh)
+        self.comm, self.path = comm, Path(path)
+        with dolfinx.io.XDMFFile(comm, str(self.path), "w") as f:
+            f.write_mesh(mesh)
 
     def write(self, fields: dict, t: float) -> None:
-        for fn in fields.values():
-            self.file.write_function(fn, t)
-        self.file.h5.flush() if hasattr(self.file, "h5") else None
+        with dolfinx.io.XDMFFile(self.comm, str(self.path), "a") as f:
+            for fn in fields.values():
+                f.write_function(fn, t)
 
     def close(self):
-        self.file.close()
+        pass
 
 
 def write_json(path: Path, data: dict, comm) -> None:

@@ -148,7 +148,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
         start_totals = problem.conserved()
 
     t_end = scene.time["t_end"]
-    out_times = [s for s in scene.output_times() if s > t * (1 + 1e-12) or (restart is None and s == t)]
+    out_times = [s for s in scene.output_times() if s > t * (1 + 1e-12)]
     fields_name = "fields.xdmf" if segment == 0 else f"fields.r{segment}.xdmf"
     writer = output.FieldWriter(comm, outdir / fields_name, problem.mesh)
     output.write_json(outdir / "scene.json", scene.as_dict(), comm)
@@ -211,9 +211,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
 
     if restart is None:
         energy_rows.append([t, problem.free_energy()])
-        if out_times and out_times[0] == t:
-            record_output(t)
-            out_times.pop(0)
+        record_output(t)   # the initial state is always written
         do_checkpoint()
     write_summary("running", ts)
 

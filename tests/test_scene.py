@@ -1,0 +1,73 @@
+"""Scene loading and validation: every bad input is refused with a message naming the key."""
+import pytest
+
+from solver import scene
+from solver.scene import SceneError
+
+
+def test_builtin_scenes_are_valid():
+    found = scene.available()
+    assert scene.DEFAULT_SCENE in found
+    for name, path in found.items():
+        s = scene.load(str(path))
+        assert s.name == name
+
+
+def base():
+    import tomllib
+    return tomllib.loads(scene.available()["gas-liquid"].read_text())
+
+
+@pytest.mark.parametrize("mutate, key", [
+    (lambda d: d.update(colour="red"), "colour"),
+    (lambda d: d["mesh"].update(cels=10), "mesh.cels"),
+    (lambda d: d["parameters"].update(Mr="fifty"), "parameters.Mr"),
+    (lambda d: d["mesh"].update(cells=10.5), "mesh.cells"),
+    (lambda d: d["mesh"].update(cells=0), "mesh.cells"),
+    (lambda d: d["parameters"].update(Gamma1=-1e-4), "parameters.Gamma1"),
+    (lambda d: d["parameters"].update(Mr=0.0), "parameters.Mr"),
+    (lambda d: d["parameters"].pop("chi_gl"), "parameters.chi_gl"),
+    (lambda d: d["parameters"].update(chi_gs=3.0), "parameters.chi_gs"),   # not in this model
+    (lambda d: d["parameters"].update(kappa=3.0), "parameters.kappa"),     # not a paper name
+    (lambda d: d["initial"].update(phi_g=0.0), "initial.phi_g"),
+    (lambda d: d["initial"].update(phi_g=1.0), "initial.phi_g"),
+    (lambda d: d["initial"].update(phi_g=0.995), "initial.phi_g"),        # + amplitude crosses 1
+    (lambda d: d["time"].update(t_end=-1.0), "time.t_end"),
+    (lambda d: d["time"].update(t0=0.5, t_end=0.1), "time.t_end"),
+    (lambda d: d["solver"].update(ts_type="euler-forward"), "solver.ts_type"),
+    (lambda d: d["mesh"].update(periodic=False), "mesh.periodic"),
+    (lambda d: d.update(model="magic"), "model"),
+])
+def test_bad_input_names_the_key(mutate, key):
+    d = base()
+    mutate(d)
+    with pytest.raises(SceneError) as e:
+        scene.validate(d)
+    assert key in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_set_overrides_and_types():
+    s = scene.load("gas-liquid", ["Mr=20", "mesh.cells=64", "solver.petsc.snes_monitor=true",
+                                  "time.output_times=[0.1, 0.2]"])
+    assert s.parameters["Mr"] == 20.0 and isinstance(s.parameters["Mr"], float)
+    assert s.mesh["cells"] == 64
+    assert s.solver["petsc"]["snes_monitor"] is True
+    assert s.output_times() == [0.1, 0.2]
+    with pytest.raises(SceneError, match="nosuchkey"):
+        scene.load("gas-liquid", ["nosuchkey=1"])
+    with pytest.raises(SceneError, match="expected key=value"):
+        scene.load("gas-liquid", ["Mr"])
+
+
+def test_output_times_log_and_linear():
+    s = scene.load("gas-liquid", ["time.outputs=5", "time.first_output=1e-4", "time.t_end=1.0"])
+    t = s.output_times()
+    assert len(t) == 5 and abs(t[0] - 1e-4) < 1e-18 and abs(t[-1] - 1.0) < 1e-12
+    s = scene.load("gas-liquid", ["time.outputs=4", "time.spacing='linear'", "time.t_end=1.0"])
+    assert s.output_times() == [0.25, 0.5, 0.75, 1.0]
+
+
+def test_unknown_scene_lists_builtins():
+    with pytest.raises(SceneError, match="gas-liquid"):
+        scene.load("no-such-scene")
