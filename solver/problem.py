@@ -90,7 +90,7 @@ class Problem:
             dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=[], diagval=1.0, A=P)
 
         snes = PETSc.SNES().create(self.comm)
-        snes.setOptionsPrefix("ppf_init_")
+        snes.setOptionsPrefix("init_")
         snes.setFunction(fun, F)
         snes.setJacobian(jacf, A, A)
         snes.setTolerances(rtol=1e-12, atol=1e-12, max_it=50)

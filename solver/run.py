@@ -236,6 +236,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
             if reason_ts < 0:
                 raise RunFailure(f"time stepping failed ({_ts_reason(reason_ts)}) at t = {t:.6e}, "
                                  f"step {ts.getStepNumber()}, dt = {ts.getTimeStep():.3e}")
+            ts.monitor(ts.getStepNumber(), t, x)   # PETSc monitors (-ts_monitor ...)
             problem.set_state(x)
             bad = _locate_bad(problem, t, ts.getStepNumber())
             if bad:

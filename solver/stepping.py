@@ -29,16 +29,24 @@ DEFAULT_OPTIONS = {
     "pc_factor_mat_solver_type": "mumps",
 }
 
-PREFIX = "ppf_"
+PREFIX = ""
+
+
+_OURS: set = set()   # option names this module put into the database
 
 
 def _set_options(options: dict, prefix: str) -> None:
+    """Defaults and scene options into PETSc's database; options given on the command
+    line (after '--') take precedence and are left as they are."""
     opts = PETSc.Options()
     for k, v in options.items():
         key = prefix + k.lstrip("-")
+        if opts.hasName(key) and key not in _OURS:
+            continue
         if isinstance(v, bool):
             v = "true" if v else "false"
         opts[key] = v
+        _OURS.add(key)
 
 
 def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
