@@ -5,7 +5,7 @@
 #   podman run --rm porous-pf                             (default scene, 2 ranks)
 #   podman run --rm -v $PWD/out:/out porous-pf python -m solver run gas-liquid --output /out/gl
 #
-# No registry reachable? Import a base image first (see README, "Container"):
+# No registry reachable? Import a base image first (see docs/container.md, or run/build-image):
 #   debootstrap --variant=minbase trixie ROOT && tar -C ROOT -c . | podman import - debian:trixie-slim
 ARG BASE=debian:trixie-slim
 FROM ${BASE}

@@ -29,6 +29,8 @@ def _dx(u):
 
 
 def _vec(a):
+    if isinstance(a, (int, float)) and a == 0:
+        return ufl.zero((3,))
     return ufl.as_vector([a, 0, 0])
 
 
@@ -54,9 +56,15 @@ def J_of(phi, p):
     return (1 - p["phi0"]) / (1 - phi)
 
 
-def weak_derivative(f, var, grad_var, v):
+#: measure of the terms tested with v itself (not v_x): vertex quadrature lumps their mass,
+#: so that nodal values decide them (a discrete maximum principle for the damage, the logs
+#: evaluated only at the nodes, where the solver checks the bounds)
+LUMPED = ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+
+
+def weak_derivative(f, var, grad_var, v, dxv=LUMPED):
     """Weak form of delta(integral f dx)/delta var in direction v (var, grad_var: ufl.variable)."""
-    return (ufl.diff(f, var) * v + ufl.diff(f, grad_var) * _dx(v)) * ufl.dx
+    return ufl.diff(f, var) * v * dxv + ufl.diff(f, grad_var) * _dx(v) * ufl.dx
 
 
 def effective_stress(phi, d, p: Mapping):
@@ -90,9 +98,13 @@ class Model:
     parameters: Sequence[str]
     build: Callable[..., Forms] = field(repr=False)
     periodic_only: bool = False
+    potentials: Sequence[str] = ("derived",)   # variants of the potentials this model offers
 
-    def forms(self, u, u_t, v, p, terms=None) -> Forms:
-        return self.build(u, u_t, v, p, tuple(terms or self.terms))
+    def forms(self, u, u_t, v, p, terms=None, potentials="derived") -> Forms:
+        if potentials not in self.potentials:
+            raise ValueError(f"model {self.name} offers potentials {self.potentials}, not {potentials!r}")
+        kw = {"potentials": potentials} if len(self.potentials) > 1 else {}
+        return self.build(u, u_t, v, p, tuple(terms or self.terms), **kw)
 
 
 # --- gas-liquid (no solid): section "Gas-Liquid System", ERRATA item 6 ----------
@@ -106,8 +118,8 @@ def _gas_liquid(u, u_t, v, p, terms):
     s = uniaxial_state(Pg, 1 - Pg, Gg, -Gg, 0, 0, p, solid=False)
     f = energy.psi(s, p, terms)
     mobility = p["Mr"] * phi_g * (1 - phi_g)
-    residual = (u_t[0] * q + mobility * _dx(nu_g) * _dx(q)) * ufl.dx \
-        + nu_g * w * ufl.dx - weak_derivative(f, Pg, Gg, w)
+    residual = u_t[0] * q * LUMPED + mobility * _dx(nu_g) * _dx(q) * ufl.dx \
+        + nu_g * w * LUMPED - weak_derivative(f, Pg, Gg, w)
     return Forms(residual=residual, energy=f * ufl.dx,
                  totals={"gas": phi_g * ufl.dx},
                  outputs={"phi_g": phi_g, "phi_l": 1 - phi_g, "nu_g": nu_g},
@@ -120,4 +132,95 @@ GAS_LIQUID = Model(
     parameters=("Mr", "chi_gl", "Gamma1", "Gamma2", "Gamma3"),
     build=_gas_liquid, periodic_only=True)
 
-MODELS = {m.name: m for m in (GAS_LIQUID,)}
+
+# --- three phases: Eqs. PhiGND, PhiND, d ND with stressND and KortewegND -------------
+
+def exchange_potentials(f, variables, tests):
+    """Weak forms nu_a v_a - delta E/delta phi_a [v_a] for (nu_a, (Pa, Ga), v_a) triples."""
+    return sum(nu * v * LUMPED - weak_derivative(f, P, G, v) for nu, (P, G), v in zip(*variables, tests))
+
+
+def flux_potentials(phi_g, phi_l, nu_g, nu_l):
+    """x-derivatives of the flux-driving potentials (Psi_a + sigma'_xx + K_xx)_x from
+    mechanical equilibrium: mu_g' = (1-phi_g) nu_g' - phi_l nu_l', mu_l' = -phi_g nu_g' + (1-phi_l) nu_l'."""
+    dg, dl = _dx(nu_g), _dx(nu_l)
+    return (1 - phi_g) * dg - phi_l * dl, -phi_g * dg + (1 - phi_l) * dl
+
+
+def printed_Pi_l_correction(phi_g, phi_l, p):
+    """Printed Pi_l minus the derived one (ERRATA item 1): -chi_gl phi_g phi_s."""
+    return -p["chi_gl"] * phi_g * (1 - phi_g - phi_l)
+
+
+def _three_phase(u, u_t, v, p, terms, potentials="derived"):
+    """Gas fraction, porosity, exchange potentials and damage (Eqs. PhiGND, PhiND, d ND)."""
+    phi_g, phi, nu_g, nu_l, d = u
+    q, r, vg, vl, e = v
+    Pg, Pl = ufl.variable(phi_g), ufl.variable(phi - phi_g)
+    Gg, Gl = ufl.variable(_dx(phi_g)), ufl.variable(_dx(phi) - _dx(phi_g))
+    D, Gd = ufl.variable(d), ufl.variable(_dx(d))
+    s = uniaxial_state(Pg, Pl, Gg, Gl, D, Gd, p, solid=True)
+    f = energy.psi(s, p, terms) / s.J
+    phi_l = phi - phi_g
+    dmu_g, dmu_l = flux_potentials(phi_g, phi_l, nu_g, nu_l)
+    if potentials == "as-printed":
+        dmu_l = dmu_l + _dx(printed_Pi_l_correction(phi_g, phi_l, p))
+    w_g = -p["Mr"] * phi_g * dmu_g
+    w_l = -phi_l * dmu_l
+    Q0 = p["Q0"] if "Q0" in p else 0
+    residual = (u_t[0] * q + u_t[1] * r) * LUMPED \
+        - (Q0 * phi_g + (1 - phi_g) * w_g - phi_g * w_l) * _dx(q) * ufl.dx \
+        - (Q0 * phi + (1 - phi) * (w_g + w_l)) * _dx(r) * ufl.dx \
+        + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (vg, vl)) \
+        + weak_derivative(f, D, Gd, e)
+    phi_s = 1 - phi
+    return Forms(residual=residual, energy=f * ufl.dx,
+                 totals={"gas": phi_g * ufl.dx, "solid": phi_s * ufl.dx},
+                 outputs={"phi_g": phi_g, "phi": phi, "phi_l": phi_l, "phi_s": phi_s, "d": d,
+                          "sigma_xx": effective_stress(phi, d, p), "nu_g": nu_g, "nu_l": nu_l},
+                 positive={"phi_g": phi_g, "phi_l": phi_l, "phi_s": phi_s})
+
+
+THREE_PHASE_PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
+                          "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d")
+
+THREE_PHASE = Model(
+    name="three-phase", fields=("phi_g", "phi", "nu_g", "nu_l", "d"), algebraic=("nu_g", "nu_l", "d"),
+    terms=("mix", "elastic", "damage", "interface"), parameters=THREE_PHASE_PARAMETERS,
+    build=_three_phase, periodic_only=True, potentials=("derived", "as-printed"))
+
+
+# --- liquid-solid (no gas): section "Liquid-Solid System", Eq. LSCase -----------------
+
+def _liquid_solid(u, u_t, v, p, terms):
+    """Porosity, liquid exchange potential and damage under an imposed flux Q0 (Eq. LSCase, d ND).
+
+    The relative liquid flux w_l = Q0 at both ends enters as the natural flux condition:
+    the total flux Q0 phi + (1 - phi) w_l equals Q0 there, so the boundary term is
+    Q0 [r]_0^1 = integral of Q0 r_x."""
+    phi, nu_l, d = u
+    r, vl, e = v
+    Pl, Gl = ufl.variable(phi), ufl.variable(_dx(phi))
+    D, Gd = ufl.variable(d), ufl.variable(_dx(d))
+    s = uniaxial_state(0, Pl, 0, Gl, D, Gd, p, solid=True)
+    f = energy.psi(s, p, terms) / s.J
+    _, dmu_l = flux_potentials(0, phi, 0 * nu_l, nu_l)
+    w_l = -phi * dmu_l
+    Q0 = p["Q0"]
+    residual = u_t[0] * r * LUMPED - (Q0 * phi + (1 - phi) * w_l - Q0) * _dx(r) * ufl.dx \
+        + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (vl,)) \
+        + weak_derivative(f, D, Gd, e)
+    return Forms(residual=residual, energy=f * ufl.dx,
+                 totals={"solid": (1 - phi) * ufl.dx},
+                 outputs={"phi": phi, "phi_s": 1 - phi, "d": d, "sigma_xx": effective_stress(phi, d, p),
+                          "nu_l": nu_l},
+                 positive={"phi_l": phi, "phi_s": 1 - phi})
+
+
+LIQUID_SOLID = Model(
+    name="liquid-solid", fields=("phi", "nu_l", "d"), algebraic=("nu_l", "d"),
+    terms=("elastic", "damage", "interface"),
+    parameters=("phi0", "Theta", "D", "varsigma", "Gamma2", "kappa_c", "Lambda_d", "Q0"),
+    build=_liquid_solid)
+
+MODELS = {m.name: m for m in (GAS_LIQUID, THREE_PHASE, LIQUID_SOLID)}

@@ -79,7 +79,13 @@ def interpolate_fields(problem, values: dict) -> None:
 def initial_values(scene, eta) -> dict:
     """The scene's initial state as {field: value or callable}; potentials start at 0
     (they are algebraic: the first implicit step solves for them)."""
+    p = scene.parameters
     if scene.model == "gas-liquid":
         mean = scene.initial["phi_g"]
         return {"phi_g": lambda x: mean + eta(x)}
+    if scene.model == "three-phase":   # section "Numerical Simulations": slightly precompressed
+        mean = p["S0"] * p["phi0"]
+        return {"phi_g": lambda x: mean + eta(x), "phi": p["phi0"] - abs(p["phi_star"])}
+    if scene.model == "liquid-solid":  # section "Liquid-Solid System": relaxed packing
+        return {"phi": p["phi0"]}
     raise ValueError(f"no initial condition for model {scene.model}")

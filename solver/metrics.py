@@ -70,7 +70,55 @@ def gas_liquid(problem, profiles: dict, threshold: float) -> dict:
             "phi_g_min": float(phi_g.min()), "phi_g_max": float(phi_g.max())}
 
 
-SCENE_METRICS = {"gas-liquid": gas_liquid}
+def _extrema(profiles, names):
+    out = {}
+    for name in names:
+        if name in profiles and profiles[name][0] is not None:
+            v = profiles[name][1]
+            out[f"{name}_min"], out[f"{name}_max"] = float(v.min()), float(v.max())
+    return out
+
+
+def three_phase(problem, profiles: dict, threshold: float) -> dict:
+    """Cavities (periodic connected regions with phi_s < threshold), their widths, the solid
+    fraction of the compressed packing (median phi_s where phi_s >= threshold), extrema."""
+    x, phi_s = profiles["phi_s"]
+    if x is None:
+        return {}
+    periodic = problem.scene.mesh["periodic"]
+    x0, x1 = problem.scene.mesh["domain"]
+    cav = phi_s < threshold
+    widths = run_widths(x, cav, x1 - x0, periodic)
+    packing = phi_s[~cav]
+    out = {"cavities": len(widths), "cavity_widths": widths,
+           "cavity_width_mean": float(np.mean(widths)) if widths else 0.0,
+           "packing_phi_s": float(np.median(packing)) if packing.size else float("nan")}
+    out.update(_extrema(profiles, ("phi_g", "phi_s", "d", "sigma_xx")))
+    return out
+
+
+def liquid_solid(problem, profiles: dict, threshold: float) -> dict:
+    """Edge of the packing delta (first x where phi_s reaches half its relaxed value 1 - phi0)
+    and the porosity at the outlet phi(1)."""
+    x, phi = profiles["phi"]
+    if x is None:
+        return {}
+    phi0 = problem.scene.parameters["phi0"]
+    phi_s = 1 - phi
+    half = 0.5 * (1 - phi0)
+    i = int(np.argmax(phi_s >= half))
+    if phi_s[i] < half:
+        delta = float("nan")
+    elif i == 0:
+        delta = float(x[0])
+    else:  # linear interpolation between the nodes around the crossing
+        delta = float(x[i - 1] + (half - phi_s[i - 1]) * (x[i] - x[i - 1]) / (phi_s[i] - phi_s[i - 1]))
+    out = {"delta": delta, "phi_at_1": float(phi[-1])}
+    out.update(_extrema(profiles, ("phi", "d", "sigma_xx")))
+    return out
+
+
+SCENE_METRICS = {"gas-liquid": gas_liquid, "three-phase": three_phase, "liquid-solid": liquid_solid}
 
 
 def compute(problem, threshold: float) -> dict:

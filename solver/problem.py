@@ -198,7 +198,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     constants = {k: dolfinx.fem.Constant(mesh, PETSc.ScalarType(v)) for k, v in scene.parameters.items()}
 
     forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), constants,
-                        terms=scene.energy_terms)
+                        terms=scene.energy_terms, potentials=scene.potentials)
     du = ufl.TrialFunction(W)
     jac = ufl.derivative(forms.residual, u, du) + shift * ufl.derivative(forms.residual, u_t, du)
 

@@ -60,10 +60,10 @@ PARAMETERS = {
 #: section -> key -> (type, default (None = required), check or None)
 SCHEMA: dict[str, dict[str, tuple]] = {
     "": {"name": (str, None, None), "description": (str, "", None), "model": (str, None, None),
-         "energy_terms": (list, [], None)},
+         "energy_terms": (list, [], None), "potentials": (str, "derived", None)},
     "mesh": {"cells": (int, 1000, _gt(0)), "domain": (list, [0.0, 1.0], None),
              "degree": (int, 1, _open(0, 4)), "periodic": (bool, True, None)},
-    "initial": {"phi_g": (float, None, None), "amplitude": (float, 0.01, _ge(0)),
+    "initial": {"phi_g": (float, 0.0, None), "amplitude": (float, 0.01, _ge(0)),
                 "spectrum": (str, "white", None), "grid": (int, 1000, _gt(1)),
                 "modes": (int, 50, _gt(0)), "seed": (int, 1, _ge(0))},
     "time": {"t0": (float, 0.0, _ge(0)), "t_end": (float, None, None),
@@ -90,6 +90,7 @@ class Scene:
     model: str
     description: str
     energy_terms: list
+    potentials: str
     parameters: dict
     mesh: dict
     initial: dict
@@ -101,8 +102,9 @@ class Scene:
 
     def output_times(self) -> list[float]:
         t = self.time
-        if t["output_times"]:
-            return sorted(float(x) for x in t["output_times"])
+        if t["output_times"]:   # times past t_end are dropped, t_end itself is always written
+            out = sorted({float(x) for x in t["output_times"] if x < t["t_end"]} | {t["t_end"]})
+            return out
         n, t0, t1 = t["outputs"], t["t0"], t["t_end"]
         if t["spacing"] == "linear" or n == 1:
             return [t0 + (t1 - t0) * (i + 1) / n for i in range(n)]
@@ -113,7 +115,7 @@ class Scene:
 
     def as_dict(self) -> dict:
         return {"name": self.name, "model": self.model, "description": self.description,
-                "energy_terms": self.energy_terms, "parameters": self.parameters,
+                "energy_terms": self.energy_terms, "potentials": self.potentials, "parameters": self.parameters,
                 "mesh": self.mesh, "initial": self.initial, "time": self.time,
                 "solver": self.solver, "checkpoint": self.checkpoint, "metrics": self.metrics,
                 "source": self.source}
@@ -216,6 +218,9 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
     if out["model"] not in MODELS:
         raise SceneError(f"model = {out['model']!r}: unknown model; known: {', '.join(MODELS)}")
     model = MODELS[out["model"]]
+    if out["potentials"] not in model.potentials:
+        raise SceneError(f"potentials = {out['potentials']!r}: model '{model.name}' offers "
+                         f"{', '.join(repr(x) for x in model.potentials)}")
 
     for section, spec in SCHEMA.items():
         if not section:
@@ -283,12 +288,24 @@ def _check_cross(s: dict, model) -> None:
         raise SceneError(f"time.t_end = {time['t_end']!r}: the time span ends before it starts "
                          f"(must be > time.t0 = {time['t0']})")
     for x in time["output_times"]:
-        if not isinstance(x, (int, float)) or not time["t0"] < x <= time["t_end"]:
-            raise SceneError(f"time.output_times: {x!r} is not in (t0, t_end] = ({time['t0']}, {time['t_end']}]")
+        if not isinstance(x, (int, float)) or isinstance(x, bool) or not x > time["t0"]:
+            raise SceneError(f"time.output_times: {x!r} is not a time after t0 = {time['t0']}")
     # the initial gas fraction must lie strictly inside (0, porosity)
+    if "phi_g" not in model.fields:
+        if init["phi_g"] != 0.0:
+            raise SceneError(f"initial.phi_g: model '{model.name}' has no gas")
+        return
+    if "phi0" in p and abs(p.get("phi_star", 0.0)) >= p["phi0"]:
+        raise SceneError(f"parameters.phi_star = {p['phi_star']}: |phi_star| must be < phi0 = {p['phi0']}")
     porosity = 1.0 if "phi0" not in p else p["phi0"] - abs(p.get("phi_star", 0.0))
-    mean, amp = init["phi_g"], init["amplitude"]
+    if "S0" in p:
+        if init["phi_g"] != 0.0:
+            raise SceneError("initial.phi_g: the initial gas fraction of this model is S0*phi0; set parameters.S0")
+        mean, key = p["S0"] * p["phi0"], "parameters.S0"
+    else:
+        mean, key = init["phi_g"], "initial.phi_g"
+    amp = init["amplitude"]
     if not 0 < mean - amp or not mean + amp < porosity:
-        raise SceneError(f"initial.phi_g = {mean} with initial.amplitude = {amp}: the initial gas fraction "
+        raise SceneError(f"{key} = {p.get('S0', mean)} with initial.amplitude = {amp}: the initial gas fraction "
                          f"must stay in (0, {porosity:g}) (the porosity), it spans "
                          f"[{mean - amp:g}, {mean + amp:g}]")

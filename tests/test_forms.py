@@ -48,7 +48,7 @@ def test_potential_and_printed_chemical_potential():
     Pg, Gg = ufl.variable(phi), ufl.variable(phi.dx(0))
     s = uniaxial_state(Pg, 1 - Pg, Gg, -Gg, 0, 0, P, solid=False)
     f = energy.psi(s, P, GAS_LIQUID.terms)
-    derived = dolfinx.fem.assemble_vector(dolfinx.fem.form(weak_derivative(f, Pg, Gg, w)))
+    derived = dolfinx.fem.assemble_vector(dolfinx.fem.form(weak_derivative(f, Pg, Gg, w, dxv=ufl.dx)))
     G = P["Gamma1"] + P["Gamma2"] - P["Gamma3"]
     hand = (ufl.ln(phi / (1 - phi)) + P["chi_gl"] * (1 - 2 * phi)) * w * ufl.dx + G * phi.dx(0) * w.dx(0) * ufl.dx
     hand = dolfinx.fem.assemble_vector(dolfinx.fem.form(hand))

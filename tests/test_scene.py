@@ -53,7 +53,7 @@ def test_set_overrides_and_types():
     assert s.parameters["Mr"] == 20.0 and isinstance(s.parameters["Mr"], float)
     assert s.mesh["cells"] == 64
     assert s.solver["petsc"]["snes_monitor"] is True
-    assert s.output_times() == [0.1, 0.2]
+    assert s.output_times() == [0.1, 0.2, s.time["t_end"]]
     with pytest.raises(SceneError, match="nosuchkey"):
         scene.load("gas-liquid", ["nosuchkey=1"])
     with pytest.raises(SceneError, match="expected key=value"):
