@@ -92,7 +92,9 @@ def _plus(x):
 
 
 def _minus(x):
-    return ufl.conditional(ufl.lt(x, 1), x, 1)
+    # J- = J for J <= 1 (inclusive, as Eq. stressND): at J = 1 exactly the stiffness is the
+    # compressive one, not zero from both one-sided branches
+    return ufl.conditional(ufl.le(x, 1), x, 1)
 
 
 def tension_compression(s: State, p: Mapping):

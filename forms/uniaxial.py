@@ -143,7 +143,8 @@ def exchange_potentials(f, variables, tests):
 def flux_potentials(phi_g, phi_l, nu_g, nu_l):
     """x-derivatives of the flux-driving potentials (Psi_a + sigma'_xx + K_xx)_x from
     mechanical equilibrium: mu_g' = (1-phi_g) nu_g' - phi_l nu_l', mu_l' = -phi_g nu_g' + (1-phi_l) nu_l'."""
-    dg, dl = _dx(nu_g), _dx(nu_l)
+    dg = 0 if nu_g is None else _dx(nu_g)   # None: no gas in the scene
+    dl = _dx(nu_l)
     return (1 - phi_g) * dg - phi_l * dl, -phi_g * dg + (1 - phi_l) * dl
 
 
@@ -204,7 +205,7 @@ def _liquid_solid(u, u_t, v, p, terms):
     D, Gd = ufl.variable(d), ufl.variable(_dx(d))
     s = uniaxial_state(0, Pl, 0, Gl, D, Gd, p, solid=True)
     f = energy.psi(s, p, terms) / s.J
-    _, dmu_l = flux_potentials(0, phi, 0 * nu_l, nu_l)
+    _, dmu_l = flux_potentials(0, phi, None, nu_l)
     w_l = -phi * dmu_l
     Q0 = p["Q0"]
     residual = u_t[0] * r * LUMPED - (Q0 * phi + (1 - phi) * w_l - Q0) * _dx(r) * ufl.dx \

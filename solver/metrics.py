@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
+from analysis import sharp_interface as si
+
 
 def gather_profile(fn, periodic: bool):
     """(x, values) of a scalar Lagrange function, sorted by x, on rank 0 (None elsewhere).
@@ -114,8 +116,22 @@ def liquid_solid(problem, profiles: dict, threshold: float) -> dict:
     else:  # linear interpolation between the nodes around the crossing
         delta = float(x[i - 1] + (half - phi_s[i - 1]) * (x[i] - x[i - 1]) / (phi_s[i] - phi_s[i - 1]))
     out = {"delta": delta, "phi_at_1": float(phi[-1])}
+    ref = sharp_interface_reference(problem)
+    if ref is not None:
+        out["rms_sharp_interface"] = si.rms_difference(x, phi, ref)
     out.update(_extrema(profiles, ("phi", "d", "sigma_xx")))
     return out
+
+
+def sharp_interface_reference(problem):
+    """The steady sharp-interface solution for the scene's parameters (cached), or None
+    when it does not apply (no flow, or energy terms the reference does not have)."""
+    cache = problem.__dict__.setdefault("_cache", {})
+    if "sharp_interface" not in cache:
+        p = problem.scene.parameters
+        ok = p.get("Q0", 0) > 0 and "mix" not in problem.scene.energy_terms and problem.comm.rank == 0
+        cache["sharp_interface"] = si.quadrature(p) if ok else None
+    return cache["sharp_interface"]
 
 
 SCENE_METRICS = {"gas-liquid": gas_liquid, "three-phase": three_phase, "liquid-solid": liquid_solid}

@@ -43,6 +43,7 @@ class Problem:
     outputs: dict = field(default_factory=dict)   # name -> (Function, Expression)
     positivity: dict = field(default_factory=dict)  # name -> (Function, Expression), must stay > 0
     assemblies: dict = field(default_factory=lambda: {"residual": 0, "jacobian": 0})
+    _algebraic: tuple | None = None
 
     @property
     def comm(self):
@@ -60,22 +61,32 @@ class Problem:
     def create_matrix(self) -> PETSc.Mat:
         return dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=[], diagval=1.0)
 
-    def initialize_algebraic(self) -> int:
-        """Solve the algebraic equations (potentials, damage) for the algebraic fields,
-        the evolving fields held at their current values: a consistent start for the DAE.
-        Returns the number of Newton iterations."""
+    def solve_algebraic(self) -> int:
+        """Solve the algebraic equations (potentials, damage) for the algebraic fields, the
+        evolving fields held at their current values: a consistent start for the DAE, and
+        consistent algebraic fields at interpolated output times. Returns Newton iterations."""
+        if self._algebraic is None:
+            self._algebraic = self._make_algebraic_solver()
+        snes, x = self._algebraic
+        self.get_state(x)
+        self.u0.x.array[:] = self.u.x.array
+        snes.solve(None, x)
+        its, reason = snes.getIterationNumber(), snes.getConvergedReason()
+        self.set_state(x)
+        if reason < 0:
+            raise RuntimeError(f"could not solve the algebraic equations (SNES reason {reason})")
+        return its
+
+    def _make_algebraic_solver(self):
         model, W = self.model, self.W
         v = ufl.TestFunction(W)
         keep = ufl.as_vector([v[i] if f in model.algebraic else 0 for i, f in enumerate(model.fields)])
-        u0 = dolfinx.fem.Function(self.V)
-        u0.x.array[:] = self.u.x.array
-        comps = [i for i, f in enumerate(model.fields) if f not in model.algebraic]
-        hold = sum((self.u[i] - u0[i]) * v[i] * ufl.dx for i in comps)
+        self.u0 = dolfinx.fem.Function(self.V)
+        hold = sum((self.u[i] - self.u0[i]) * v[i] * ufl.dx
+                   for i, f in enumerate(model.fields) if f not in model.algebraic)
         R = ufl.replace(self.forms.residual, {v: keep}) + hold
-        jac = ufl.derivative(R, self.u, ufl.TrialFunction(W))
-        Rf, Jf = dolfinx.fem.form(R), dolfinx.fem.form(jac)
-        x = self.create_vector()
-        self.get_state(x)
+        Rf = dolfinx.fem.form(R)
+        Jf = dolfinx.fem.form(ufl.derivative(R, self.u, ufl.TrialFunction(W)))
         F, A = self.create_vector(), dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=[], diagval=1.0)
 
         def fun(snes, x, F):
@@ -90,22 +101,17 @@ class Problem:
             dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=[], diagval=1.0, A=P)
 
         snes = PETSc.SNES().create(self.comm)
-        snes.setOptionsPrefix("init_")
+        snes.setOptionsPrefix("algebraic_")
         snes.setFunction(fun, F)
         snes.setJacobian(jacf, A, A)
-        snes.setTolerances(rtol=1e-12, atol=1e-12, max_it=50)
+        snes.setTolerances(rtol=1e-12, atol=1e-11, max_it=50)
         snes.getKSP().setType("preonly")
         pc = snes.getKSP().getPC()
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         snes.setFromOptions()
-        snes.solve(None, x)
-        its, reason = snes.getIterationNumber(), snes.getConvergedReason()
-        self.set_state(x)
-        snes.destroy()
-        if reason < 0:
-            raise RuntimeError(f"could not solve the algebraic equations at the initial state (SNES reason {reason})")
-        return its
+        self._keep = (Rf, Jf, F, A)
+        return snes, self.create_vector()
 
     def n_owned(self):
         return self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs

@@ -140,7 +140,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
         problem = build(scene, comm)
         eta = perturbation(scene.initial, scene.mesh["domain"], comm, scene.mesh["periodic"])
         interpolate_fields(problem, initial_values(scene, eta))
-        problem.initialize_algebraic()
+        problem.solve_algebraic()
         t, dt = scene.time["t0"], scene.solver["dt0"]
         base = {"steps": 0, "rejected": 0, "snes_failures": 0, "newton_iterations": 0,
                 "linear_iterations": 0}
@@ -217,7 +217,11 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
 
     cp = scene.checkpoint
     last_cp_step, last_cp_wall = ts.getStepNumber(), time.perf_counter()
-    y = x.duplicate()
+    y, x_prev = x.duplicate(), x.duplicate()
+    steady_tol = scene.time["steady_tol"]
+    evolving = np.concatenate([problem.field_dofs(f) for f in problem.model.fields
+                               if f not in problem.model.algebraic])
+    evolving = evolving[evolving < problem.n_owned()]
     status, reason, code = "completed", None, 0
     try:
         while t < t_end * (1 - 1e-12):
@@ -230,6 +234,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
             if t + dt > t_end:
                 ts.setTimeStep(t_end - t)
             t_prev = t
+            x.copy(x_prev)
             ts.step()
             reason_ts = ts.getConvergedReason()
             t = ts.getTime()
@@ -245,12 +250,23 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
             energy_rows.append([t, problem.free_energy()])
             while out_times and out_times[0] <= t * (1 + 1e-12):
                 t_out = out_times.pop(0)
-                if t_out < t:
+                if t_out < t:   # interpolate the evolving fields, re-solve the algebraic ones
                     ts.interpolate(max(t_out, t_prev), y)
                     problem.set_state(y)
+                    problem.solve_algebraic()
                 record_output(t_out)
                 problem.set_state(x)
                 write_summary("running", ts)
+            if steady_tol > 0:
+                rate = np.abs(x.getArray(readonly=True)[evolving] - x_prev.getArray(readonly=True)[evolving])
+                rate = comm.allreduce(float(rate.max(initial=0.0)), op=MPI.MAX) / (t - t_prev)
+                if rate < steady_tol:
+                    reason = f"steady state: max |d/dt| = {rate:.2e} < time.steady_tol at t = {t:.6e}"
+                    progress.message(reason)
+                    if not out_times or out_times[0] > t:
+                        record_output(t)
+                    do_checkpoint()
+                    break
             c = stepping.counts(ts)
             progress.step(t, ts.getTimeStep(), c["steps"], c["newton_iterations"] + base["newton_iterations"],
                           c["rejected"] + base["rejected"])

@@ -10,7 +10,9 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
-from dataclasses import dataclass
+import ast
+import operator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +70,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                 "modes": (int, 50, _gt(0)), "seed": (int, 1, _ge(0))},
     "time": {"t0": (float, 0.0, _ge(0)), "t_end": (float, None, None),
              "outputs": (int, 20, _gt(0)), "spacing": (str, "log", None),
-             "first_output": (float, 1e-5, _gt(0)), "output_times": (list, [], None)},
+             "first_output": (float, 1e-5, _gt(0)), "output_times": (list, [], None),
+             "steady_tol": (float, 0.0, _ge(0))},
     "solver": {"ts_type": (str, "bdf", None), "order": (int, 2, _open(0, 7)),
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
@@ -99,6 +102,7 @@ class Scene:
     checkpoint: dict
     metrics: dict
     source: str
+    parameter_expressions: dict = field(default_factory=dict)
 
     def output_times(self) -> list[float]:
         t = self.time
@@ -118,7 +122,7 @@ class Scene:
                 "energy_terms": self.energy_terms, "potentials": self.potentials, "parameters": self.parameters,
                 "mesh": self.mesh, "initial": self.initial, "time": self.time,
                 "solver": self.solver, "checkpoint": self.checkpoint, "metrics": self.metrics,
-                "source": self.source}
+                "source": self.source, "parameter_expressions": self.parameter_expressions}
 
 
 def available() -> dict[str, Path]:
@@ -255,15 +259,21 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
         if key not in model.parameters:
             raise SceneError(f"parameters.{key} is not used by model '{model.name}' "
                              f"(it uses: {', '.join(model.parameters)})")
-    resolved = {}
+    resolved, expressions = {}, {}
     for key in model.parameters:
         where = f"parameters.{key}"
         if key not in params:
             raise SceneError(f"missing required parameter '{where}' ({PARAMETERS[key][1]})")
-        value = _coerce(where, float, params[key])
-        _check(where, PARAMETERS[key][0], value)
-        resolved[key] = value
-    out["parameters"] = resolved
+        if isinstance(params[key], str):
+            expressions[key] = params[key]
+        else:
+            resolved[key] = _coerce(where, float, params[key])
+    for key, text in expressions.items():   # e.g. Lambda_d = "0.1 * Gamma2"
+        resolved[key] = _evaluate(f"parameters.{key}", text, resolved)
+    for key in model.parameters:
+        _check(f"parameters.{key}", PARAMETERS[key][0], resolved[key])
+    out["parameters"] = {k: resolved[k] for k in model.parameters}
+    out["parameter_expressions"] = expressions
 
     terms = out["energy_terms"] or list(model.terms)
     from forms.energy import TERMS
@@ -274,6 +284,32 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
 
     _check_cross(out, model)
     return Scene(source=source, **out)
+
+
+_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+        ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def _evaluate(where: str, text: str, values: dict) -> float:
+    """A parameter given as arithmetic of other (numeric) parameters: "0.1 * Gamma2"."""
+    def ev(node):
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            if node.id not in values:
+                raise SceneError(f"{where} = {text!r}: '{node.id}' is not a numeric parameter of this scene")
+            return values[node.id]
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+            return _OPS[type(node.op)](ev(node.left), ev(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
+            return _OPS[type(node.op)](ev(node.operand))
+        raise SceneError(f"{where} = {text!r}: only numbers, parameter names and + - * / ** are allowed")
+    try:
+        return float(ev(ast.parse(text, mode="eval")))
+    except SyntaxError:
+        raise SceneError(f"{where} = {text!r}: not a number or an arithmetic expression") from None
 
 
 def _check_cross(s: dict, model) -> None:
