@@ -67,8 +67,7 @@ def main(argv=None) -> int:
         if args.restart:
             from solver import checkpoint
             ckpt = checkpoint.locate(args.restart)
-            data = checkpoint.read_meta(ckpt)["scene"]
-            data.pop("source", None)
+            data = scenes.from_resolved(checkpoint.read_meta(ckpt)["scene"])
             for key, value in scenes.parse_set(args.set):
                 scenes._apply_set(data, key, value)
             sc = scenes.validate(data, source=f"checkpoint {ckpt}")

@@ -312,6 +312,15 @@ def _evaluate(where: str, text: str, values: dict) -> float:
         raise SceneError(f"{where} = {text!r}: not a number or an arithmetic expression") from None
 
 
+def from_resolved(data: dict) -> dict:
+    """Scene input from a resolved scene (Scene.as_dict(), as stored in checkpoints):
+    parameters given as expressions become expressions again, so --set still propagates."""
+    data = copy.deepcopy(data)
+    data.pop("source", None)
+    data.setdefault("parameters", {}).update(data.pop("parameter_expressions", {}) or {})
+    return data
+
+
 def _check_cross(s: dict, model) -> None:
     mesh, time, init, p = s["mesh"], s["time"], s["initial"], s["parameters"]
     dom = mesh["domain"]
