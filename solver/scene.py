@@ -19,7 +19,7 @@ from typing import Any
 from forms.uniaxial import MODELS
 
 RUN_DIR = Path(__file__).resolve().parent.parent / "run"
-DEFAULT_SCENE = "gas-liquid"
+DEFAULT_SCENE = "cavity"
 
 
 class SceneError(ValueError):

@@ -1,0 +1,65 @@
+"""The cavity scene (three phases, paper Fig. Cavity Formation): cavities open at D = 2 and
+not at D = 0.5; gas and solid conserved; free energy non-increasing; 1 rank = 2 ranks."""
+import numpy as np
+import pytest
+
+from conftest import run_cli, serial_only, summary
+from solver import fields
+
+pytestmark = serial_only
+SHORT = ["--set", "time.t_end=0.01", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("cavity")
+    run_cli("run", "cavity", *SHORT, "--output", str(base / "r1"))
+    run_cli("run", "cavity", *SHORT, "--output", str(base / "r2"), ranks=2)
+    run_cli("run", "cavity", "--set", "D=0.5", "--quiet", "--output", str(base / "stiff"), ranks=2)
+    return base
+
+
+@pytest.mark.parametrize("run", ["r1", "r2", "stiff"])
+def test_conservation_and_energy(runs, run):
+    s = summary(runs / run)
+    assert s["status"] == "completed"
+    for k in ("gas", "solid"):
+        assert abs(s["conserved"]["relative_drift"][k]) < 1e-9, s["conserved"]
+    E = np.array(s["free_energy"])[:, 1]
+    assert np.all(np.diff(E) <= 1e-9 * abs(E).max()), np.diff(E).max()
+
+
+def test_cavities_open_at_D2(runs):
+    out = runs / "r2"
+    m = summary(out)["metrics"][-1]
+    assert m["cavities"] >= 3
+    _, x, phi_s = fields.read(out, "phi_s")
+    _, _, d = fields.read(out, "d")
+    phi_s, d = phi_s[-1], d[-1]
+    inside = phi_s < 0.05
+    assert d[inside].min() > 0.99                          # fully damaged inside the cavities
+    # the packing: farther than 0.03 from every cavity (periodic distance)
+    gap = np.abs(x[:, None] - x[inside][None, :])
+    dist = np.minimum(gap, 1.0 - gap).min(axis=1)
+    packing = dist > 0.03
+    assert packing.mean() > 0.3 and d[packing].max() < 1e-3   # undamaged ...
+    assert np.ptp(phi_s[packing]) < 0.01                      # ... uniformly compressed
+    assert m["packing_phi_s"] > 0.52                       # more than initially (0.52)
+    assert 0.0 <= d.min() and d.max() <= 1.0 + 1e-12
+
+
+def test_no_cavities_at_D05(runs):
+    m = summary(runs / "stiff")["metrics"]
+    assert summary(runs / "stiff")["t_final"] == pytest.approx(1.0)
+    assert all(r["cavities"] == 0 for r in m)
+    assert m[-1]["phi_g_max"] - m[-1]["phi_g_min"] < 1e-3    # perturbations decayed
+    assert m[-1]["d_max"] < 1e-6
+
+
+def test_one_rank_equals_two(runs):
+    for name in ("phi_g", "phi_s", "d"):
+        t1, x1, v1 = fields.read(runs / "r1", name)
+        t2, x2, v2 = fields.read(runs / "r2", name)
+        np.testing.assert_allclose(t1, t2, rtol=1e-12)
+        assert np.abs(v1 - v2).max() < 1e-6, name
+    assert summary(runs / "r1")["metrics"][-1]["cavities"] == summary(runs / "r2")["metrics"][-1]["cavities"]
