@@ -9,6 +9,7 @@ before every assembly and before any output.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import basix.ufl
@@ -33,6 +34,7 @@ class Problem:
     u: dolfinx.fem.Function                 # state (on mpc.function_space)
     u_t: dolfinx.fem.Function               # its time derivative
     shift: dolfinx.fem.Constant             # a in dF/du + a dF/du_t
+    time: dolfinx.fem.Constant              # t of the current TS callback
     constants: dict
     forms: Forms
     residual: dolfinx.fem.Form
@@ -130,6 +132,7 @@ class Problem:
 
     # -- PETSc TS callbacks ----------------------------------------------------
     def ifunction(self, ts, t, x, xdot, F):
+        self.time.value = t
         self.set_state(x)
         self.set_state(xdot, self.u_t)
         with F.localForm() as f_local:
@@ -142,6 +145,7 @@ class Problem:
         self.set_state(x)
         self.set_state(xdot, self.u_t)
         self.shift.value = a
+        self.time.value = t
         dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=[], diagval=1.0, A=P)
         if A != P:
             A.assemble()
@@ -172,8 +176,13 @@ def make_mesh(scene: Scene, comm) -> dolfinx.mesh.Mesh:
     return dolfinx.mesh.create_interval(comm, scene.mesh["cells"], [x0, x1])
 
 
-def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = None) -> Problem:
-    """Everything that is created once: spaces, constraints, compiled forms."""
+def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = None,
+          source=None) -> Problem:
+    """Everything that is created once: spaces, constraints, compiled forms.
+
+    source: optional callable (tests: manufactured solutions) returning a UFL form added to
+    the residual, called as source(v, constants, time) with time the Constant the TS callbacks
+    keep at the current time."""
     model = MODELS[scene.model]
     mesh = make_mesh(scene, comm) if mesh is None else mesh
     degree = scene.mesh["degree"]
@@ -203,14 +212,17 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     shift = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
     constants = {k: dolfinx.fem.Constant(mesh, PETSc.ScalarType(v)) for k, v in scene.parameters.items()}
 
+    time = dolfinx.fem.Constant(mesh, PETSc.ScalarType(scene.time["t0"]))
     forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), constants,
                         terms=scene.energy_terms, potentials=scene.potentials)
+    if source is not None:
+        forms = dataclasses.replace(forms, residual=forms.residual + source(ufl.TestFunctions(W), constants, time))
     du = ufl.TrialFunction(W)
     jac = ufl.derivative(forms.residual, u, du) + shift * ufl.derivative(forms.residual, u_t, du)
 
     sub_maps = [W.sub(i).collapse()[1] for i in range(len(model.fields))]
     problem = Problem(
-        scene=scene, model=model, mesh=mesh, W=W, mpc=mpc, u=u, u_t=u_t, shift=shift,
+        scene=scene, model=model, mesh=mesh, W=W, mpc=mpc, u=u, u_t=u_t, shift=shift, time=time,
         constants=constants, forms=forms,
         residual=dolfinx.fem.form(forms.residual), jacobian=dolfinx.fem.form(jac),
         energy=dolfinx.fem.form(forms.energy),
