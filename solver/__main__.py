@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -25,10 +26,22 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenes", help="list the built-in scenes", description="List the built-in scenes.")
 
+    sw = sub.add_parser("sweep", help="run a parameter sweep (run/sweeps/*.toml)",
+                        description="Run every member of a sweep (a scene at a list of values of one "
+                                    "parameter), one run per rank at a time, then write sweep.csv, "
+                                    "sweep.json and sweep.png. Finished members are not run again.")
+    sw.add_argument("sweep", nargs="?", default="deformability", help="built-in sweep name or TOML file")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every member")
+    sw.add_argument("--output", "-o", type=Path, help="output directory (default: output/<sweep name>)")
+    sw.add_argument("--ranks-per-run", type=int, default=1, help="MPI ranks per member (default 1)")
+    sw.add_argument("--quiet", "-q", action="store_true")
+
     pl = sub.add_parser("plot", help="plot a run's profiles and energy",
                         description="Write profiles.png (fields at the output times, light to dark) and "
                                     "energy.png (free energy and metrics) into OUTPUT_DIR.")
-    pl.add_argument("output_dir", type=Path)
+    pl.add_argument("output_dir", type=Path, nargs="+",
+                    help="a run's output directory; several compaction runs (or a compaction sweep "
+                         "directory) give the compaction figure with its RMS inset")
     pl.add_argument("--fields", nargs="+", help="field names (default: all but the potentials)")
     pl.add_argument("--times", nargs="+", type=float, help="output times to show (nearest written)")
     return ap
@@ -52,12 +65,36 @@ def main(argv=None) -> int:
                 print(f"{name:20s} INVALID: {e}")
         return 0
 
+    if args.command == "sweep":
+        from solver import studies
+        try:
+            studies.load_sweep(args.sweep, args.set)
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        import petsc4py
+        petsc4py.init([sys.argv[0]] + petsc_args)
+        return studies.sweep(args.sweep, args.set, args.output, args.ranks_per_run, args.quiet)
+
     if args.command == "plot":
         from solver import plot
-        if not (args.output_dir / "summary.json").is_file():
-            print(f"error: {args.output_dir} is not a run's output directory (no summary.json)", file=sys.stderr)
-            return 2
-        for png in (plot.profiles(args.output_dir, args.fields, args.times), plot.energy(args.output_dir)):
+        dirs = []
+        for d in args.output_dir:
+            if (d / "sweep.json").is_file():
+                dirs += [Path(m["output"]) for m in json.loads((d / "sweep.json").read_text())["members"]]
+            elif (d / "summary.json").is_file():
+                dirs.append(d)
+            else:
+                print(f"error: {d} is not a run's or a sweep's output directory (no summary.json)", file=sys.stderr)
+                return 2
+        models = {json.loads((d / "summary.json").read_text())["model"] for d in dirs}
+        pngs = []
+        if models == {"liquid-solid"}:   # the compaction figure, with the RMS inset for several runs
+            pngs.append(plot.compaction(dirs, args.output_dir[0]))
+        if len(dirs) == 1 or models != {"liquid-solid"}:
+            for d in dirs:
+                pngs += [plot.profiles(d, args.fields, args.times), plot.energy(d)]
+        for png in pngs:
             if png:
                 print(png)
         return 0

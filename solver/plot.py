@@ -60,3 +60,63 @@ def energy(outdir: Path) -> Path | None:
     fig.savefig(png, dpi=130)
     plt.close(fig)
     return png
+
+
+def sweep(outdir: Path, rows, parameter: str) -> Path:
+    """Final phi_g (red) and phi_s (blue) of each member, one panel each (Fig. Deformability)."""
+    n = len(rows)
+    fig, axes = plt.subplots(n, 1, figsize=(7, 1.5 * n + 0.6), sharex=True, squeeze=False)
+    for ax, r in zip(axes[:, 0], rows):
+        try:
+            t, x, g = fields.read(r["output"], "phi_g")
+            _, _, s = fields.read(r["output"], "phi_s")
+            ax.plot(x, g[-1], color="tab:red", lw=1.1, label=r"$\phi_g$")
+            ax.plot(x, s[-1], color="tab:blue", lw=1.1, label=r"$\phi_s$")
+            label = f"{r['member']}, t = {t[-1]:.3g}, {r['metrics'].get('cavities', '?')} cavities"
+        except (FileNotFoundError, KeyError, OSError):
+            label = f"{r['member']}: {r['status']}"
+        ax.set_ylim(-0.02, 1.02)
+        ax.text(0.01, 0.92, label, transform=ax.transAxes, fontsize=8, va="top")
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("x")
+    fig.tight_layout()
+    png = Path(outdir) / "sweep.png"
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
+    return png
+
+
+def compaction(outdirs, target: Path) -> Path:
+    """Steady compaction profiles (dark to light: decreasing Gamma2), the sharp-interface
+    solution dashed, and an inset of the RMS difference against Gamma2 (Fig. FDD)."""
+    from analysis import sharp_interface as si
+    runs = []
+    for d in outdirs:
+        s = json.loads((Path(d) / "summary.json").read_text())
+        if s["model"] != "liquid-solid":
+            raise ValueError(f"{d} is not a compaction (liquid-solid) run")
+        t, x, phi = fields.read(d, "phi")
+        runs.append((s["parameters"]["Gamma2"], x, phi[-1], s["metrics"][-1].get("rms_sharp_interface"),
+                     s["parameters"]))
+    runs.sort(key=lambda r: -r[0])
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    cmap = plt.get_cmap("Blues")
+    for j, (g, x, phi, rms, p) in enumerate(runs):
+        ax.plot(x, phi, color=cmap(0.35 + 0.65 * j / max(len(runs) - 1, 1)), lw=1.4,
+                label=rf"$\Gamma_2$ = {g:.0e}")
+    ref = si.quadrature(runs[0][4])
+    xf = np.linspace(0, 1, 4001)
+    ax.plot(xf, ref.profile(xf), "k--", lw=1.2, label="sharp interface")
+    ax.set_xlabel("x"), ax.set_ylabel(r"$\phi$")
+    ax.legend(fontsize=8, loc="upper right")
+    gam = [r[0] for r in runs if r[3] is not None]
+    if len(gam) > 1:
+        ins = ax.inset_axes([0.45, 0.35, 0.3, 0.3])
+        ins.loglog(gam, [r[3] for r in runs if r[3] is not None], "o-", color="tab:blue")
+        ins.set_xlabel(r"$\Gamma_2$", fontsize=8), ins.set_ylabel(r"$\bar e_{rms}$", fontsize=8)
+        ins.tick_params(labelsize=7)
+    fig.tight_layout()
+    png = Path(target) / "compaction.png"
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
+    return png

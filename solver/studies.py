@@ -1,0 +1,121 @@
+"""Sets of runs: parameter sweeps (and ensembles), distributed over MPI sub-communicators.
+
+Each member is an ordinary run in its own output directory; COMM_WORLD is split into groups
+of `ranks_per_run` ranks that take members round-robin, so on 2 ranks two serial members run
+at once (for these 1D problems one rank per run gives the most runs per second). A member
+whose summary.json says "completed" is not run again: an interrupted sweep resumes.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+import tomllib
+from pathlib import Path
+
+from mpi4py import MPI
+
+from solver import scene as scenes
+
+SWEEP_DIR = scenes.RUN_DIR / "sweeps"
+
+
+def available() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(SWEEP_DIR.glob("*.toml"))}
+
+
+def load_sweep(name_or_path: str, overrides: list[str]) -> tuple[dict, list[tuple[str, scenes.Scene]]]:
+    p = Path(name_or_path)
+    if not p.is_file():
+        if name_or_path not in available():
+            raise scenes.SceneError(f"unknown sweep '{name_or_path}'; built-in sweeps: {', '.join(available())}")
+        p = available()[name_or_path]
+    spec = tomllib.loads(p.read_text())
+    allowed = {"name", "description", "scene", "parameter", "values", "set", "per_value"}
+    for key in spec:
+        if key not in allowed:
+            raise scenes.SceneError(f"{p}: unknown key '{key}' (allowed: {', '.join(sorted(allowed))})")
+    for key in ("name", "scene", "parameter", "values"):
+        if key not in spec:
+            raise scenes.SceneError(f"{p}: missing required key '{key}'")
+    if not isinstance(spec["values"], list) or not spec["values"]:
+        raise scenes.SceneError(f"{p}: values must be a non-empty list")
+    per = spec.get("per_value", [[] for _ in spec["values"]])
+    if len(per) != len(spec["values"]):
+        raise scenes.SceneError(f"{p}: per_value must have one list of overrides per value")
+    members = []
+    for v, extra in zip(spec["values"], per):
+        sc = scenes.load(spec["scene"], list(spec.get("set", [])) + list(extra) + list(overrides)
+                         + [f"{spec['parameter']}={v}"])
+        members.append((f"{spec['parameter']}={v:g}", sc))
+    return spec, members
+
+
+def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WORLD, quiet=False) -> list[dict]:
+    """Run every (name, scene) member into outdir/name; returns one row per member (all ranks)."""
+    from solver.run import RunFailure, run
+    size = max(1, min(ranks_per_run, comm.size))
+    groups = comm.size // size
+    color = min(comm.rank // size, groups - 1)
+    sub = comm.Split(color, comm.rank)
+    rows = []
+    t0 = time.perf_counter()
+    for i, (name, sc) in enumerate(members):
+        if i % groups != color:
+            continue
+        out = Path(outdir) / name
+        done = out / "summary.json"
+        if done.is_file() and json.loads(done.read_text()).get("status") == "completed":
+            status = "completed (kept)"
+        else:
+            try:
+                code = run(sc, out, quiet=True, comm=sub)
+                status = "completed" if code == 0 else f"exit {code}"
+            except RunFailure as e:
+                status = f"failed: {e}"
+        s = json.loads(done.read_text()) if done.is_file() else {}
+        row = {"member": name, "status": s.get("status", status), "wall_time": s.get("wall_time"),
+               "steps": s.get("steps"), "metrics": (s.get("metrics") or [{}])[-1], "output": str(out)}
+        if sub.rank == 0:
+            rows.append(row)
+            if not quiet:
+                print(f"[{time.perf_counter() - t0:7.1f} s] {name}: {status}", flush=True)
+    sub.Free()
+    gathered = comm.allgather(rows)
+    order = {name: k for k, (name, _) in enumerate(members)}
+    return sorted((r for part in gathered for r in part), key=lambda r: order[r["member"]])
+
+
+def write_table(rows, path: Path, columns) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["member", "status", "wall_time", "steps", *columns])
+        for r in rows:
+            m = r["metrics"]
+            w.writerow([r["member"], r["status"], r["wall_time"], r["steps"], *[m.get(c) for c in columns]])
+
+
+def sweep(name: str, overrides: list[str], outdir: Path | None, ranks_per_run: int, quiet: bool,
+          comm=MPI.COMM_WORLD) -> int:
+    spec, members = load_sweep(name, overrides)
+    outdir = Path(outdir or Path("output") / spec["name"])
+    rows = run_members(members, outdir, ranks_per_run, comm, quiet)
+    if comm.rank == 0:
+        outdir.mkdir(parents=True, exist_ok=True)
+        cols = {"three-phase": ["cavities", "cavity_width_mean", "packing_phi_s", "phi_g_max", "d_max"],
+                "liquid-solid": ["delta", "phi_at_1", "rms_sharp_interface", "d_max"],
+                "gas-liquid": ["domains", "phi_g_min", "phi_g_max"]}[members[0][1].model]
+        write_table(rows, outdir / "sweep.csv", cols)
+        (outdir / "sweep.json").write_text(json.dumps({"sweep": spec, "members": rows}, indent=1))
+        from solver import plot
+        png = plot.sweep(outdir, rows, spec["parameter"]) if members[0][1].model != "liquid-solid" \
+            else plot.compaction([r["output"] for r in rows], outdir)
+        if not quiet:
+            print(f"{outdir / 'sweep.csv'}\n{png}")
+            for r in rows:
+                m = r["metrics"]
+                vals = "  ".join(f"{c} {m.get(c)}" if not isinstance(m.get(c), float) else f"{c} {m.get(c):.4g}"
+                                 for c in cols)
+                print(f"  {r['member']:>14s}  {r['status']:<18s} {vals}")
+    ok = all(r["status"] == "completed" for r in rows)
+    return 0 if ok else 1
