@@ -125,11 +125,11 @@ def liquid_solid(problem, profiles: dict, threshold: float) -> dict:
 
 def sharp_interface_reference(problem):
     """The steady sharp-interface solution for the scene's parameters (cached), or None
-    when it does not apply (no flow, or energy terms the reference does not have)."""
+    when there is no imposed flow (Q0 = 0)."""
     cache = problem.__dict__.setdefault("_cache", {})
     if "sharp_interface" not in cache:
         p = problem.scene.parameters
-        ok = p.get("Q0", 0) > 0 and "mix" not in problem.scene.energy_terms and problem.comm.rank == 0
+        ok = p.get("Q0", 0) > 0 and problem.comm.rank == 0
         cache["sharp_interface"] = si.quadrature(p) if ok else None
     return cache["sharp_interface"]
 
