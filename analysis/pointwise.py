@@ -19,9 +19,10 @@ class Batch:
         self.V = dolfinx.fem.functionspace(self.mesh, ("DG", 0))
         self.symbols = [dolfinx.fem.Function(self.V) for _ in range(n_symbols)]
         self.cells = np.arange(size, dtype=np.int32)
+        self.zero = dolfinx.fem.Function(self.V)   # a genuine zero coefficient (never simplified away)
 
     def compile(self, expr) -> dolfinx.fem.Expression:
-        return dolfinx.fem.Expression(expr, self.V.element.interpolation_points())
+        return dolfinx.fem.Expression(expr + self.zero, self.V.element.interpolation_points())
 
     def __call__(self, compiled, *values) -> np.ndarray:
         arrays = np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in values])

@@ -140,12 +140,20 @@ def exchange_potentials(f, variables, tests):
     return sum(nu * v * LUMPED - weak_derivative(f, P, G, v) for nu, (P, G), v in zip(*variables, tests))
 
 
-def flux_potentials(phi_g, phi_l, nu_g, nu_l):
-    """x-derivatives of the flux-driving potentials (Psi_a + sigma'_xx + K_xx)_x from
-    mechanical equilibrium: mu_g' = (1-phi_g) nu_g' - phi_l nu_l', mu_l' = -phi_g nu_g' + (1-phi_l) nu_l'."""
-    dg = 0 if nu_g is None else _dx(nu_g)   # None: no gas in the scene
-    dl = _dx(nu_l)
-    return (1 - phi_g) * dg - phi_l * dl, -phi_g * dg + (1 - phi_l) * dl
+def flux_potentials(phi_g, phi_l, grad_nu_g, grad_nu_l):
+    """x-derivatives of the flux-driving potentials (Psi_a + sigma'_xx + K_xx)_x from mechanical
+    equilibrium: mu_g' = (1-phi_g) nu_g' - phi_l nu_l', mu_l' = -phi_g nu_g' + (1-phi_l) nu_l'.
+    grad_nu_g = 0 for a scene without gas."""
+    return (1 - phi_g) * grad_nu_g - phi_l * grad_nu_l, -phi_g * grad_nu_g + (1 - phi_l) * grad_nu_l
+
+
+def relative_fluxes(phi_g, phi, dmu_g, dmu_l, p):
+    """Fluxes relative to the mixture of gas and of pore fluid (Eqs. Gas evolution, Porosity
+    evolution) with w_g = -Mr phi_g mu_g', w_l = -phi_l mu_l' (Eq. Darcy-like):
+    J_g = (1 - phi_g) w_g - phi_g w_l and J_phi = (1 - phi)(w_g + w_l)."""
+    w_g = -p["Mr"] * phi_g * dmu_g
+    w_l = -(phi - phi_g) * dmu_l
+    return (1 - phi_g) * w_g - phi_g * w_l, (1 - phi) * (w_g + w_l)
 
 
 def printed_Pi_l_correction(phi_g, phi_l, p):
@@ -163,15 +171,13 @@ def _three_phase(u, u_t, v, p, terms, potentials="derived"):
     s = uniaxial_state(Pg, Pl, Gg, Gl, D, Gd, p, solid=True)
     f = energy.psi(s, p, terms) / s.J
     phi_l = phi - phi_g
-    dmu_g, dmu_l = flux_potentials(phi_g, phi_l, nu_g, nu_l)
+    dmu_g, dmu_l = flux_potentials(phi_g, phi_l, _dx(nu_g), _dx(nu_l))
     if potentials == "as-printed":
         dmu_l = dmu_l + _dx(printed_Pi_l_correction(phi_g, phi_l, p))
-    w_g = -p["Mr"] * phi_g * dmu_g
-    w_l = -phi_l * dmu_l
+    J_g, J_phi = relative_fluxes(phi_g, phi, dmu_g, dmu_l, p)
     Q0 = p["Q0"] if "Q0" in p else 0
     residual = (u_t[0] * q + u_t[1] * r) * LUMPED \
-        - (Q0 * phi_g + (1 - phi_g) * w_g - phi_g * w_l) * _dx(q) * ufl.dx \
-        - (Q0 * phi + (1 - phi) * (w_g + w_l)) * _dx(r) * ufl.dx \
+        - (Q0 * phi_g + J_g) * _dx(q) * ufl.dx - (Q0 * phi + J_phi) * _dx(r) * ufl.dx \
         + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (vg, vl)) \
         + weak_derivative(f, D, Gd, e)
     phi_s = 1 - phi
@@ -205,7 +211,7 @@ def _liquid_solid(u, u_t, v, p, terms):
     D, Gd = ufl.variable(d), ufl.variable(_dx(d))
     s = uniaxial_state(0, Pl, 0, Gl, D, Gd, p, solid=True)
     f = energy.psi(s, p, terms) / s.J
-    _, dmu_l = flux_potentials(0, phi, None, nu_l)
+    _, dmu_l = flux_potentials(0, phi, 0, _dx(nu_l))
     w_l = -phi * dmu_l
     Q0 = p["Q0"]
     residual = u_t[0] * r * LUMPED - (Q0 * phi + (1 - phi) * w_l - Q0) * _dx(r) * ufl.dx \

@@ -26,6 +26,17 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenes", help="list the built-in scenes", description="List the built-in scenes.")
 
+    ls = sub.add_parser("lsa", help="linear stability analysis of a scene's homogeneous base state",
+                        description="Dispersion relation s(k) about the base state of a three-phase scene, "
+                                    "derived from the same free energy as the solver, with the paper's printed "
+                                    "closed form for comparison; --phase-plane: neutral curves in (D, S0).")
+    ls.add_argument("scene", nargs="?", default="cavity")
+    ls.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ls.add_argument("--output", "-o", type=Path, help="output directory (default: output/lsa-<scene>)")
+    ls.add_argument("--phase-plane", action="store_true", help="neutral-stability curves in the (D, S0) plane")
+    ls.add_argument("--chi-gs", type=float, nargs="+", default=[2.0, 3.0, 4.0], help="chi_gs values of the phase plane")
+    ls.add_argument("--quiet", "-q", action="store_true")
+
     sw = sub.add_parser("sweep", help="run a parameter sweep (run/sweeps/*.toml)",
                         description="Run every member of a sweep (a scene at a list of values of one "
                                     "parameter), one run per rank at a time, then write sweep.csv, "
@@ -63,6 +74,27 @@ def main(argv=None) -> int:
                 print(f"{name:20s} {s.description}" + ("   (default)" if name == scenes.DEFAULT_SCENE else ""))
             except scenes.SceneError as e:
                 print(f"{name:20s} INVALID: {e}")
+        return 0
+
+    if args.command == "lsa":
+        try:
+            sc = scenes.load(args.scene, args.set)
+            if sc.model != "three-phase":
+                raise scenes.SceneError(f"lsa: scene '{sc.name}' has model '{sc.model}'; the analysis is of "
+                                        "the three-phase base state (e.g. the cavity scene)")
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        from solver import lsa as lsa_cli
+        out = args.output or Path("output") / f"lsa-{sc.name}"
+        try:
+            if args.phase_plane:
+                lsa_cli.phase_plane(sc, out, args.chi_gs, args.quiet)
+            else:
+                lsa_cli.single(sc, out, args.quiet)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
         return 0
 
     if args.command == "sweep":

@@ -75,7 +75,7 @@ def test_flux_potentials_match_PhiGND_PhiND(state):
     adding the term chi_gl phi_g phi_s that the printed Pi_l lacks (ERRATA item 1)."""
     phi_g, phi, d = STATES[state]
     _, nu_g, nu_l, delta_d = derived(phi_g, phi, d, ("mix", "elastic", "damage", "interface"))
-    dmu_g, dmu_l = flux_potentials(phi_g, phi - phi_g, nu_g, nu_l)
+    dmu_g, dmu_l = flux_potentials(phi_g, phi - phi_g, dx(nu_g), dx(nu_l))
     pr = printed(phi_g, phi, d)
     drive_g = dx(pr["Psi_g"] + pr["sigma"] + pr["K"]) - delta_d * dx(d)
     drive_l = dx(pr["Psi_l"] + pr["sigma"] + pr["K"]) - delta_d * dx(d)
