@@ -83,14 +83,19 @@ class Linearisation:
         return out
 
     @staticmethod
-    def growth_rates(m, k):
-        """Eigenvalues s(k) (complex, shape (..., nk, 2)) of k^2 (dJ/dmu') [B (H + k^2 G) + E]:
-        phi_t = -J_x with J = (dJ/dmu') mu' gives s dphi = -(ik)(ik) (dJ/dmu') dmu."""
+    def operator(m, k):
+        """L(k) = k^2 (dJ/dmu') [B (H + k^2 G) + E] (shape (..., nk, 2, 2)), in (phi_g, phi_l)."""
         k = np.asarray(k, dtype=float)
         k2 = (k**2)[(None,) * (m["H"].ndim - 2) + (slice(None), None, None)]
         S = m["B"][..., None, :, :] @ (m["H"][..., None, :, :] + k2 * m["G"][..., None, :, :]) \
             + m["E"][..., None, :, :]
-        L = k2 * (m["CW"][..., None, :, :] @ S)
+        return k2 * (m["CW"][..., None, :, :] @ S)
+
+    @staticmethod
+    def growth_rates(m, k):
+        """Eigenvalues s(k) (complex, shape (..., nk, 2)) of k^2 (dJ/dmu') [B (H + k^2 G) + E]:
+        phi_t = -J_x with J = (dJ/dmu') mu' gives s dphi = -(ik)(ik) (dJ/dmu') dmu."""
+        L = Linearisation.operator(m, k)
         tr = L[..., 0, 0] + L[..., 1, 1]
         det = L[..., 0, 0] * L[..., 1, 1] - L[..., 0, 1] * L[..., 1, 0]
         disc = np.sqrt((tr**2 / 4 - det).astype(complex))
