@@ -47,6 +47,18 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--ranks-per-run", type=int, default=1, help="MPI ranks per member (default 1)")
     sw.add_argument("--quiet", "-q", action="store_true")
 
+    st = sub.add_parser("study", help="studies: cavity-size",
+                        description="cavity-size: for each D an ensemble of seeded cavity runs (one per rank at "
+                                    "a time, resumable), their final cavity count, width and spacing against "
+                                    "the LSA's pi/k*; writes cavity_size.csv/.json/.png.")
+    st.add_argument("study", choices=["cavity-size"])
+    st.add_argument("--D", type=float, nargs="+", default=[1.1, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0])
+    st.add_argument("--members", type=int, default=50, help="seeds per D (default 50, as in the paper)")
+    st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every member")
+    st.add_argument("--output", "-o", type=Path, help="output directory (default: output/cavity-size)")
+    st.add_argument("--ranks-per-run", type=int, default=1)
+    st.add_argument("--quiet", "-q", action="store_true")
+
     pl = sub.add_parser("plot", help="plot a run's profiles and energy",
                         description="Write profiles.png (fields at the output times, light to dark) and "
                                     "energy.png (free energy and metrics) into OUTPUT_DIR.")
@@ -96,6 +108,17 @@ def main(argv=None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         return 0
+
+    if args.command == "study":
+        from solver import studies
+        try:
+            scenes.load("cavity", args.set)
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        import petsc4py
+        petsc4py.init([sys.argv[0]] + petsc_args)
+        return studies.cavity_size(args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet)
 
     if args.command == "sweep":
         from solver import studies

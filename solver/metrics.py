@@ -92,8 +92,16 @@ def three_phase(problem, profiles: dict, threshold: float) -> dict:
     cav = phi_s < threshold
     widths = run_widths(x, cav, x1 - x0, periodic)
     packing = phi_s[~cav]
+    r = runs(cav, periodic)
+    centres = sorted(((s0 + ((e - s0) % x.size or x.size) / 2) % x.size) * (x1 - x0) / x.size + x0 for s0, e in r)
+    if len(centres) > 1:
+        gaps = np.diff(centres + [centres[0] + (x1 - x0)]) if periodic else np.diff(centres)
+        spacing = float(np.mean(gaps))
+    else:
+        spacing = float(x1 - x0) if centres else 0.0
     out = {"cavities": len(widths), "cavity_widths": widths,
            "cavity_width_mean": float(np.mean(widths)) if widths else 0.0,
+           "cavity_spacing_mean": spacing,
            "packing_phi_s": float(np.median(packing)) if packing.size else float("nan")}
     out.update(_extrema(profiles, ("phi_g", "phi_s", "d", "sigma_xx")))
     return out

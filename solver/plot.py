@@ -120,3 +120,23 @@ def compaction(outdirs, target: Path) -> Path:
     fig.savefig(png, dpi=130)
     plt.close(fig)
     return png
+
+
+def cavity_size(outdir: Path, table) -> Path:
+    """Cavity size against D: ensemble mean and standard deviation (band), LSA pi/k* (Fig. Size)."""
+    D = np.array([t["D"] for t in table])
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for key, label, color in (("width", "mean cavity width (phi_s < 0.05)", "black"),
+                              ("spacing", "half the mean spacing", "tab:blue")):
+        m = np.array([t[f"{key}_mean"] for t in table]) * (0.5 if key == "spacing" else 1)
+        sd = np.array([t[f"{key}_std"] for t in table]) * (0.5 if key == "spacing" else 1)
+        ax.plot(D, m, "o-", color=color, label=label)
+        ax.fill_between(D, m - sd, m + sd, color=color, alpha=0.2)
+    ax.plot(D, [t["lsa_pi_over_kstar"] for t in table], "s--", color="tab:orange", label=r"LSA $\pi/k^*$")
+    ax.set_xlabel(r"$\mathcal{D}$"), ax.set_ylabel(r"$\Delta_g$")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    png = Path(outdir) / "cavity_size.png"
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
+    return png

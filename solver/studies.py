@@ -119,3 +119,56 @@ def sweep(name: str, overrides: list[str], outdir: Path | None, ranks_per_run: i
                 print(f"  {r['member']:>14s}  {r['status']:<18s} {vals}")
     ok = all(r["status"] == "completed" for r in rows)
     return 0 if ok else 1
+
+
+def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
+                quiet: bool, comm=MPI.COMM_WORLD) -> int:
+    """Section "Characteristic Cavity Size": for each D an ensemble of seeded cavity runs;
+    final cavity count, mean width and mean spacing, aggregated, against the LSA's pi/k*."""
+    import numpy as np
+
+    from analysis import lsa
+    outdir = Path(outdir or Path("output") / "cavity-size")
+    members = []
+    for D in D_list:
+        for seed in range(1, n_members + 1):
+            sc = scenes.load("cavity", list(overrides) + [f"D={D}", f"initial.seed={seed}"])
+            members.append((f"D={D:g}/seed={seed:03d}", sc))
+    rows = run_members(members, outdir, ranks_per_run, comm, quiet)
+    code = 0 if all(r["status"] == "completed" for r in rows) else 1
+    if comm.rank != 0:
+        return code
+    table = []
+    for D in D_list:
+        ms = [r["metrics"] for r in rows if r["member"].startswith(f"D={D:g}/") and r["status"] == "completed"]
+        n = np.array([m.get("cavities", 0) for m in ms], dtype=float)
+        w = np.array([m.get("cavity_width_mean", 0.0) for m in ms if m.get("cavities", 0) > 0])
+        sp = np.array([m.get("cavity_spacing_mean", 0.0) for m in ms if m.get("cavities", 0) > 0])
+        r = lsa.derived(dict(ms and members[0][1].parameters or {}, **{"D": D}) if ms else
+                        dict(members[0][1].parameters, D=D), members[0][1].energy_terms)
+        table.append({"D": D, "members": len(ms), "cavities_mean": n.mean() if n.size else float("nan"),
+                      "cavities_std": n.std() if n.size else float("nan"),
+                      "width_mean": w.mean() if w.size else 0.0, "width_std": w.std() if w.size else 0.0,
+                      "spacing_mean": sp.mean() if sp.size else 0.0, "spacing_std": sp.std() if sp.size else 0.0,
+                      "lsa_pi_over_kstar": r.cavity_size_estimate or 0.0,
+                      "lsa_wavelength": (2 * np.pi / r.k_star) if not r.stable else 0.0})
+    outdir.mkdir(parents=True, exist_ok=True)
+    with open(outdir / "cavity_size.csv", "w", newline="") as f:
+        wtr = csv.DictWriter(f, fieldnames=list(table[0]))
+        wtr.writeheader()
+        wtr.writerows(table)
+    (outdir / "cavity_size.json").write_text(json.dumps({
+        "note": "lsa_pi_over_kstar = pi/k* is half the fastest-growing wavelength: it compares with half "
+                "the mean spacing of the cavities as they form; width_mean is the mean width of the "
+                "regions phi_s < 0.05 at the final time", "table": table, "members": rows}, indent=1))
+    from solver import plot
+    png = plot.cavity_size(outdir, table)
+    if not quiet:
+        print("pi/k* (LSA) is half the fastest-growing wavelength; compare with half the mean spacing")
+        print(f"{'D':>5s} {'n':>4s} {'cavities':>14s} {'width':>16s} {'spacing/2':>16s} {'pi/k*':>8s}")
+        for t in table:
+            print(f"{t['D']:5g} {t['members']:4d} {t['cavities_mean']:6.2f} ± {t['cavities_std']:5.2f} "
+                  f"{t['width_mean']:7.4f} ± {t['width_std']:6.4f} {t['spacing_mean'] / 2:7.4f} ± "
+                  f"{t['spacing_std'] / 2:6.4f} {t['lsa_pi_over_kstar']:8.4f}")
+        print(f"{outdir / 'cavity_size.csv'}\n{png}")
+    return code
