@@ -89,14 +89,9 @@ def read_mesh(path: Path, comm=MPI.COMM_WORLD) -> dolfinx.mesh.Mesh:
 def read_state(problem, path: Path) -> None:
     """Read every unknown into problem.u (the mesh must come from read_mesh of the same checkpoint)."""
     bp = Path(path) / "state.bp"
-    W = problem.W
-    uW = dolfinx.fem.Function(W)
+    fns = {}
     for i, field in enumerate(problem.model.fields):
-        Vi, dofs = W.sub(i).collapse()
-        fi = dolfinx.fem.Function(Vi, name=field)
-        adios4dolfinx.read_function(bp, fi, engine=ENGINE, time=0.0, name=field)
-        uW.x.array[dofs] = fi.x.array
-    n = problem.n_owned()
-    problem.u.x.array[:n] = uW.x.array[:n]
-    problem.u.x.scatter_forward()
-    problem.mpc.backsubstitution(problem.u)
+        Vi, _ = problem.W.sub(i).collapse()
+        fns[field] = dolfinx.fem.Function(Vi, name=field)
+        adios4dolfinx.read_function(bp, fns[field], engine=ENGINE, time=0.0, name=field)
+    problem.assign_fields(fns)

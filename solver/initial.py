@@ -58,22 +58,17 @@ def perturbation(initial: dict, domain, comm=MPI.COMM_WORLD, periodic: bool = Tr
 
 
 def interpolate_fields(problem, values: dict) -> None:
-    """Set the unknowns of `problem` from {field: callable(x[0]) or number}."""
-    W = problem.W
-    uW = dolfinx.fem.Function(W)
+    """Set the unknowns of `problem` from {field: callable(x[0]) or number} (others: 0)."""
+    fns = {}
     for i, name in enumerate(problem.model.fields):
+        Vi, _ = problem.W.sub(i).collapse()
+        fns[name] = fi = dolfinx.fem.Function(Vi)
         value = values.get(name, 0.0)
-        Vi, dofs = W.sub(i).collapse()
-        fi = dolfinx.fem.Function(Vi)
         if callable(value):
-            fi.interpolate(lambda x: value(x[0]))
+            fi.interpolate(lambda x, value=value: value(x[0]))
         else:
             fi.x.array[:] = value
-        uW.x.array[dofs] = fi.x.array
-    n = problem.n_owned()
-    problem.u.x.array[:n] = uW.x.array[:n]
-    problem.u.x.scatter_forward()
-    problem.mpc.backsubstitution(problem.u)
+    problem.assign_fields(fns)
 
 
 def initial_values(scene, eta) -> dict:

@@ -126,6 +126,18 @@ class Problem:
         fn.x.scatter_forward()
         self.mpc.backsubstitution(fn)
 
+    def assign_fields(self, values: dict) -> None:
+        """Set the unknowns from {field: Function on W.sub(i).collapse()[0]}; fields not named keep 0."""
+        uW = dolfinx.fem.Function(self.W)
+        for i, name in enumerate(self.model.fields):
+            if name in values:
+                dofs = self.W.sub(i).collapse()[1]
+                uW.x.array[dofs] = values[name].x.array
+        n = self.n_owned()
+        self.u.x.array[:n] = uW.x.array[:n]
+        self.u.x.scatter_forward()
+        self.mpc.backsubstitution(self.u)
+
     def get_state(self, x: PETSc.Vec) -> None:
         n = self.n_owned()
         x.getArray()[:n] = self.u.x.array[:n]
