@@ -117,14 +117,17 @@ def test_restart_with_changed_end_time(reference, tmp_path):
 def test_concurrent_runs_refused(tmp_path):
     out = tmp_path / "busy"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen(solver_cmd("run", *SCENE, "--output", str(out)), cwd=ROOT, env=env,
+    long = ["--set", "time.t_end=0.2", "--set", "solver.rtol=1e-7", "--set", "solver.atol=1e-7"]
+    p = subprocess.Popen(solver_cmd("run", *SCENE, *long, "--output", str(out)), cwd=ROOT, env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         t0 = time.time()
         while not (out / "summary.json").is_file() and time.time() - t0 < 60:
             time.sleep(0.01)
         q = run_cli("run", *SCENE, "--output", str(out), check=False)
+        still_running = p.poll() is None
         assert q.returncode != 0 and "in use by another run" in q.stderr
+        assert still_running
     finally:
         p.wait()
     assert summary(out)["status"] == "completed"
