@@ -235,11 +235,16 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
                 ts.setTimeStep(t_end - t)
             t_prev = t
             x.copy(x_prev)
-            ts.step()
-            reason_ts = ts.getConvergedReason()
+            try:
+                ts.step()
+            except PETSc.Error:
+                reason_ts = min(ts.getConvergedReason(), -1)
+            else:
+                reason_ts = ts.getConvergedReason()
             t = ts.getTime()
             if reason_ts < 0:
-                raise RunFailure(f"time stepping failed ({_ts_reason(reason_ts)}) at t = {t:.6e}, "
+                raise RunFailure(f"time stepping failed ({_ts_reason(reason_ts)}: {ts.getStepRejections()} "
+                                 f"rejected steps, {ts.getSNESFailures()} Newton failures) at t = {t:.6e}, "
                                  f"step {ts.getStepNumber()}, dt = {ts.getTimeStep():.3e}")
             ts.monitor(ts.getStepNumber(), t, x)   # PETSc monitors (-ts_monitor ...)
             problem.set_state(x)

@@ -38,6 +38,20 @@ def summary(outdir) -> dict:
     return json.loads((Path(outdir) / "summary.json").read_text())
 
 
+def children(ppid: int) -> list[int]:
+    """PIDs of the direct children of ppid (the ranks of an mpirun)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = open(f"/proc/{d}/stat").read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == ppid:
+                out.append(int(d))
+    return out
+
+
 @pytest.fixture
 def tmp_out(tmp_path):
     return tmp_path

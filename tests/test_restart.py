@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, run_cli, serial_only, solver_cmd, summary
+from conftest import ROOT, children as _children, run_cli, serial_only, solver_cmd, summary
 from solver import checkpoint, fields
 
 pytestmark = serial_only
@@ -18,19 +18,6 @@ pytestmark = serial_only
 SCENE = ["gas-liquid", "--set", "mesh.cells=400", "--set", "initial.grid=400", "--set", "Gamma1=5e-4",
          "--set", "time.t_end=0.02", "--set", "solver.rtol=1e-5", "--set", "solver.atol=1e-5",
          "--set", "checkpoint.every_steps=25", "--quiet"]
-
-
-def _children(ppid: int) -> list[int]:
-    out = []
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                stat = open(f"/proc/{d}/stat").read()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == ppid:
-                out.append(int(d))
-    return out
 
 
 def _kill_after_checkpoint(outdir, min_step, timeout=120):
