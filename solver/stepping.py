@@ -59,6 +59,11 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     if s["ts_type"] == "bdf":
         options["ts_bdf_order"] = s["order"]
     options.update(s["petsc"])
+    db = PETSc.Options()
+    chosen = db.getString(PREFIX + "pc_type") if db.hasName(PREFIX + "pc_type") and \
+        PREFIX + "pc_type" not in _OURS else str(options.get("pc_type"))
+    if chosen != "lu":   # the direct-solver defaults would be unused (and reported) otherwise
+        options.pop("pc_factor_mat_solver_type", None)
     _set_options(options, PREFIX)
 
     ts = PETSc.TS().create(comm)
@@ -89,8 +94,27 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         a[dofs] = -np.inf
     ts.setTolerances(rtol=rtol, atol=atol)
     ts.setFromOptions()
+    set_fieldsplits(problem, ts.getSNES().getKSP().getPC())
     ts.setSolution(x)
     return ts
+
+
+def set_fieldsplits(problem, pc) -> None:
+    """Name the blocks of the monolithic system for PCFIELDSPLIT (-pc_type fieldsplit): the
+    model's splits (e.g. 'transport' = volume fractions and potentials, 'damage' = d), or one
+    split per field; options then address them as -fieldsplit_<name>_..."""
+    if pc.getType() != "fieldsplit":
+        return
+    model = problem.model
+    splits = model.splits or {f: (f,) for f in model.fields}
+    n = problem.n_owned()
+    offset = problem.V.dofmap.index_map.local_range[0] * problem.V.dofmap.index_map_bs
+    pairs = []
+    for name, fields in splits.items():
+        dofs = np.sort(np.concatenate([problem.field_dofs(f) for f in fields]))
+        dofs = dofs[dofs < n].astype(PETSc.IntType) + offset
+        pairs.append((name, PETSc.IS().createGeneral(dofs, comm=problem.comm)))
+    pc.setFieldSplitIS(*pairs)
 
 
 def counts(ts) -> dict:
