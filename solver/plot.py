@@ -12,6 +12,13 @@ import numpy as np  # noqa: E402
 
 from solver import fields  # noqa: E402
 
+def _save(fig, png: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
+    return png
+
+
 LABELS = {"phi_g": r"$\phi_g$", "phi_l": r"$\phi_l$", "phi_s": r"$\phi_s$", "phi": r"$\phi$",
           "d": r"$d$", "sigma_xx": r"$\sigma'_{xx}$", "nu_g": r"$\nu_g$", "nu_l": r"$\nu_l$"}
 
@@ -35,11 +42,7 @@ def profiles(outdir: Path, names=None, times=None, max_curves: int = 8) -> Path:
     if s.is_file():
         title = f"{json.loads(s.read_text())['scene']} ({outdir.name})"
     fig.suptitle(title)
-    fig.tight_layout()
-    png = outdir / "profiles.png"
-    fig.savefig(png, dpi=130)
-    plt.close(fig)
-    return png
+    return _save(fig, outdir / "profiles.png")
 
 
 def energy(outdir: Path) -> Path | None:
@@ -55,11 +58,7 @@ def energy(outdir: Path) -> Path | None:
     if mets and "domains" in mets[0]:
         ax[1].semilogx([m["t"] for m in mets], [m["domains"] for m in mets], "o-")
         ax[1].set_xlabel("t"), ax[1].set_ylabel("gas-rich domains")
-    fig.tight_layout()
-    png = Path(outdir) / "energy.png"
-    fig.savefig(png, dpi=130)
-    plt.close(fig)
-    return png
+    return _save(fig, Path(outdir) / "energy.png")
 
 
 def sweep(outdir: Path, rows, parameter: str) -> Path:
@@ -79,11 +78,7 @@ def sweep(outdir: Path, rows, parameter: str) -> Path:
         ax.text(0.01, 0.92, label, transform=ax.transAxes, fontsize=8, va="top")
     axes[0, 0].legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("x")
-    fig.tight_layout()
-    png = Path(outdir) / "sweep.png"
-    fig.savefig(png, dpi=130)
-    plt.close(fig)
-    return png
+    return _save(fig, Path(outdir) / "sweep.png")
 
 
 def compaction(outdirs, target: Path) -> Path:
@@ -115,11 +110,7 @@ def compaction(outdirs, target: Path) -> Path:
         ins.loglog(gam, [r[3] for r in runs if r[3] is not None], "o-", color="tab:blue")
         ins.set_xlabel(r"$\Gamma_2$", fontsize=8), ins.set_ylabel(r"$\bar e_{rms}$", fontsize=8)
         ins.tick_params(labelsize=7)
-    fig.tight_layout()
-    png = Path(target) / "compaction.png"
-    fig.savefig(png, dpi=130)
-    plt.close(fig)
-    return png
+    return _save(fig, Path(target) / "compaction.png")
 
 
 def cavity_size(outdir: Path, table) -> Path:
@@ -135,8 +126,4 @@ def cavity_size(outdir: Path, table) -> Path:
     ax.plot(D, [t["lsa_pi_over_kstar"] for t in table], "s--", color="tab:orange", label=r"LSA $\pi/k^*$")
     ax.set_xlabel(r"$\mathcal{D}$"), ax.set_ylabel(r"$\Delta_g$")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    png = Path(outdir) / "cavity_size.png"
-    fig.savefig(png, dpi=130)
-    plt.close(fig)
-    return png
+    return _save(fig, Path(outdir) / "cavity_size.png")
