@@ -24,6 +24,7 @@ WORKDIR /opt/porous-pf
 COPY pyproject.toml README.md ./
 COPY solver ./solver
 COPY forms ./forms
+COPY analysis ./analysis
 COPY run ./run
 COPY tests ./tests
 WORKDIR /out
