@@ -4,7 +4,9 @@ Defaults (all overridable from the scene's [solver.petsc] table or the PETSc
 command line, e.g. -ts_bdf_order 3 -snes_monitor):
   TS bdf (order 2) with the basic adaptor; the algebraic fields (potentials,
   damage) are kept out of the error norm with atol = -inf, rtol = 0;
-  SNES newtonls with a backtracking line search; KSP preonly + LU (MUMPS).
+  SNES newtonls with a backtracking line search; KSP preonly + LU: PETSc's own with RCM
+  ordering on one rank (cavity scene, 1000 cells, t = 0.01: 8.3 s against 13.1 s with MUMPS,
+  same steps), MUMPS on several.
 A step whose Newton solve fails (or meets a NaN) is rejected and retried with
 a smaller step; it is never accepted.
 """
@@ -53,6 +55,8 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     s = problem.scene.solver
     comm = problem.comm
     options = dict(DEFAULT_OPTIONS)
+    if comm.size == 1:   # PETSc's own banded-ordered LU beats MUMPS' set-up cost on one rank
+        options.update({"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "rcm"})
     options["ts_adapt_dt_min"] = s["dt_min"]
     if s["dt_max"] > 0:
         options["ts_adapt_dt_max"] = s["dt_max"]
@@ -62,8 +66,12 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     db = PETSc.Options()
     chosen = db.getString(PREFIX + "pc_type") if db.hasName(PREFIX + "pc_type") and \
         PREFIX + "pc_type" not in _OURS else str(options.get("pc_type"))
+    solver_key = PREFIX + "pc_factor_mat_solver_type"
+    if db.hasName(solver_key) and solver_key not in _OURS and db.getString(solver_key) != "petsc":
+        options.pop("pc_factor_mat_ordering_type", None)   # an ordering only PETSc's own LU reads
     if chosen != "lu":   # the direct-solver defaults would be unused (and reported) otherwise
         options.pop("pc_factor_mat_solver_type", None)
+        options.pop("pc_factor_mat_ordering_type", None)
     _set_options(options, PREFIX)
 
     ts = PETSc.TS().create(comm)
