@@ -87,7 +87,10 @@ def _clean(obj):
 
 
 class Progress:
-    """One line per report, from rank 0 only; silent when quiet."""
+    """One line per report, from rank 0 only; silent when quiet.
+
+    The time to go is rough: the recent rate of progress in log(t) (adaptive steps grow
+    roughly geometrically) or in t, whichever predicts the earlier end."""
 
     def __init__(self, comm, t0: float, t_end: float, quiet: bool, every_seconds: float = 1.0):
         self.on = comm.rank == 0 and not quiet
@@ -95,6 +98,18 @@ class Progress:
         self.start = time.perf_counter()
         self.last = -1e9
         self.every = every_seconds
+        self.history = []   # (wall, t) of recent reports
+
+    def _eta(self, now, t):
+        self.history = [(w, s) for w, s in self.history if now - w < 10 * self.every] + [(now, t)]
+        (w0, s0), (w1, s1) = self.history[0], self.history[-1]
+        if w1 - w0 <= 0 or s1 <= s0:
+            return float("nan")
+        lin = (self.t_end - s1) / ((s1 - s0) / (w1 - w0))
+        if s0 > 0:
+            log = (math.log(self.t_end) - math.log(s1)) / ((math.log(s1) - math.log(s0)) / (w1 - w0))
+            return min(lin, log)
+        return lin
 
     def step(self, t, dt, step, newton, rejected, force=False):
         now = time.perf_counter()
@@ -102,14 +117,7 @@ class Progress:
             return
         self.last = now
         wall = now - self.start
-        frac = (t - self.t0) / (self.t_end - self.t0)
-        # rough time to go: the remaining fraction of log-time if progress is logarithmic
-        if t > 0 and self.t0 >= 0:
-            lt = math.log(max(t, 1e-300))
-            lt_end = math.log(self.t_end)
-            lt0 = math.log(max(self.t0, dt, 1e-300))
-            frac = max(frac, (lt - lt0) / max(lt_end - lt0, 1e-300))
-        eta = wall * (1 - frac) / frac if frac > 1e-6 else float("nan")
+        eta = self._eta(now, t)
         eta_s = f"{eta:6.1f} s" if math.isfinite(eta) else "   ?"
         print(f"t = {t:.4e}  dt = {dt:.2e}  step {step:6d}  newton {newton:6d}  "
               f"rejected {rejected:4d}  wall {wall:6.1f} s  to go ~{eta_s}", flush=True)
