@@ -144,8 +144,8 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         n = np.array([m.get("cavities", 0) for m in ms], dtype=float)
         w = np.array([m.get("cavity_width_mean", 0.0) for m in ms if m.get("cavities", 0) > 0])
         sp = np.array([m.get("cavity_spacing_mean", 0.0) for m in ms if m.get("cavities", 0) > 0])
-        r = lsa.derived(dict(ms and members[0][1].parameters or {}, **{"D": D}) if ms else
-                        dict(members[0][1].parameters, D=D), members[0][1].energy_terms)
+        base = members[0][1]
+        r = lsa.derived(dict(base.parameters, D=D), base.energy_terms, base.potentials)
         table.append({"D": D, "members": len(ms), "cavities_mean": n.mean() if n.size else float("nan"),
                       "cavities_std": n.std() if n.size else float("nan"),
                       "width_mean": w.mean() if w.size else 0.0, "width_std": w.std() if w.size else 0.0,
