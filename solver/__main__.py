@@ -59,6 +59,18 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--ranks-per-run", type=int, default=1)
     st.add_argument("--quiet", "-q", action="store_true")
 
+    be = sub.add_parser("bench", help="benchmarks: accuracy (work-precision)",
+                        description="accuracy: the scene at several meshes, time tolerances and BDF orders "
+                                    "against a 4000-cell, tol 1e-7 reference of the same seed; errors of "
+                                    "fields and metrics at --times, cost as wall time and counts.")
+    be.add_argument("bench", choices=["accuracy"])
+    be.add_argument("scene", nargs="?", default="cavity")
+    be.add_argument("--times", type=float, nargs="+", default=[0.004, 1.0])
+    be.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    be.add_argument("--output", "-o", type=Path)
+    be.add_argument("--ranks-per-run", type=int, default=1)
+    be.add_argument("--quiet", "-q", action="store_true")
+
     pl = sub.add_parser("plot", help="plot a run's profiles and energy",
                         description="Write profiles.png (fields at the output times, light to dark) and "
                                     "energy.png (free energy and metrics) into OUTPUT_DIR.")
@@ -108,6 +120,20 @@ def main(argv=None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         return 0
+
+    if args.command == "bench":
+        try:
+            sc = scenes.load(args.scene, args.set)
+            if sc.model != "three-phase":
+                raise scenes.SceneError(f"bench accuracy: scene '{sc.name}' is not a three-phase scene "
+                                        "(its metrics are cavities)")
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        import petsc4py
+        petsc4py.init([sys.argv[0]] + petsc_args)
+        from solver import bench
+        return bench.accuracy(args.scene, args.times, args.set, args.output, args.ranks_per_run, args.quiet)
 
     if args.command == "study":
         from solver import studies

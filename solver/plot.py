@@ -127,3 +127,23 @@ def cavity_size(outdir: Path, table) -> Path:
     ax.set_xlabel(r"$\mathcal{D}$"), ax.set_ylabel(r"$\Delta_g$")
     ax.legend(fontsize=8)
     return _save(fig, Path(outdir) / "cavity_size.png")
+
+
+def work_precision(outdir: Path, table, times) -> Path:
+    """L2 error of phi_s against wall time, one panel per checked time (work-precision)."""
+    fig, axes = plt.subplots(1, len(times), figsize=(5 * len(times), 3.8), squeeze=False)
+    for ax, t in zip(axes[0], times):
+        rows = [r for r in table if r["t"] == t and r["variant"] != "reference"]
+        for order, marker in ((1, "v"), (2, "o"), (3, "^")):
+            for tol, color in ((1e-3, "tab:red"), (1e-4, "tab:blue"), (1e-5, "tab:green")):
+                sel = [r for r in rows if r["bdf_order"] == order and r["tol"] == tol]
+                if sel:
+                    ax.loglog([r["wall_time"] for r in sel], [max(r["L2_phi_s"], 1e-16) for r in sel],
+                              marker=marker, color=color, ls="-" if order == 2 else "none",
+                              label=f"BDF{order}, tol {tol:g}")
+                    for r in sel:
+                        ax.annotate(str(r["cells"]), (r["wall_time"], max(r["L2_phi_s"], 1e-16)), fontsize=6)
+        ax.set_xlabel("wall time [s]"), ax.set_ylabel(r"L2 error of $\phi_s$")
+        ax.set_title(f"t = {t:g}", fontsize=9)
+        ax.legend(fontsize=7)
+    return _save(fig, Path(outdir) / "work_precision.png")

@@ -1,0 +1,91 @@
+"""python -m solver bench accuracy: work-precision of a scene against a fine, tight reference.
+
+Every variant is the same scene and seed (the perturbation lives on its own grid, so it does
+not change with the mesh) with other cells / time tolerance / BDF order. Errors at chosen
+times: L2 differences of phi_g and phi_s (the variant's profile interpolated on the reference
+nodes) and the errors of the metrics users read (cavity count, mean width, packing phi_s);
+cost: wall time and counts. Runs go through solver.studies.run_members (one per rank at a
+time, resumable).
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from solver import fields, scene as scenes
+from solver.studies import run_members
+
+REFERENCE = ["mesh.cells=4000", "solver.rtol=1e-7", "solver.atol=1e-7"]
+VARIANTS = [(c, tol, 2) for c in (250, 500, 1000, 2000) for tol in (1e-3, 1e-4, 1e-5)] + \
+           [(1000, 1e-4, 1), (1000, 1e-4, 3)]
+
+
+def _profile_at(outdir, name, t):
+    times, x, v = fields.read(outdir, name)
+    i = int(np.argmin(np.abs(times - t)))
+    if abs(times[i] - t) > 1e-9 * max(t, 1.0):
+        raise ValueError(f"{outdir} has no output at t = {t}")
+    return x, v[i]
+
+
+def _metrics_at(outdir, t):
+    s = json.loads((Path(outdir) / "summary.json").read_text())
+    return min(s["metrics"], key=lambda m: abs(m["t"] - t)), s
+
+
+def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_run: int, quiet: bool,
+             comm=MPI.COMM_WORLD) -> int:
+    outdir = Path(outdir or Path("output") / f"bench-accuracy-{scene_name}")
+    out_times = "time.output_times=[" + ", ".join(repr(float(t)) for t in times) + "]"
+    base = list(overrides) + [out_times]
+    members = [("reference", scenes.load(scene_name, base + REFERENCE))]
+    for cells, tol, order in VARIANTS:
+        members.append((f"cells={cells}_tol={tol:g}_bdf{order}",
+                        scenes.load(scene_name, base + [f"mesh.cells={cells}", f"solver.rtol={tol}",
+                                                        f"solver.atol={tol}", f"solver.order={order}"])))
+    rows = run_members(members, outdir, ranks_per_run, comm, quiet)
+    if comm.rank != 0:
+        return 0
+    ref_dir = outdir / "reference"
+    table = []
+    for (name, sc), r in zip(members, rows):
+        if r["status"] != "completed":
+            continue
+        for t in times:
+            row = {"variant": name, "cells": sc.mesh["cells"], "tol": sc.solver["rtol"],
+                   "bdf_order": sc.solver["order"], "t": t}
+            for f in ("phi_g", "phi_s"):
+                xr, vr = _profile_at(ref_dir, f, t)
+                x, v = _profile_at(outdir / name, f, t)
+                row[f"L2_{f}"] = float(np.sqrt(np.trapezoid((np.interp(xr, x, v) - vr) ** 2, xr)))
+            mr, _ = _metrics_at(ref_dir, t)
+            m, s = _metrics_at(outdir / name, t)
+            row["cavities"] = m.get("cavities")
+            row["cavities_error"] = m.get("cavities", 0) - mr.get("cavities", 0)
+            w, wr = m.get("cavity_width_mean", 0.0), mr.get("cavity_width_mean", 0.0)
+            row["width_rel_error"] = abs(w - wr) / wr if wr else abs(w)
+            row["packing_phi_s_error"] = abs(m.get("packing_phi_s", np.nan) - mr.get("packing_phi_s", np.nan))
+            for k in ("wall_time", "steps", "rejected", "newton_iterations", "linear_iterations",
+                      "residual_assemblies", "jacobian_assemblies"):
+                row[k] = s.get(k)
+            table.append(row)
+    outdir.mkdir(parents=True, exist_ok=True)
+    with open(outdir / "work_precision.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows(table)
+    from solver import plot
+    png = plot.work_precision(outdir, table, times)
+    if not quiet:
+        for row in table:
+            if row["variant"] != "reference":
+                print(f"{row['variant']:>26s} t = {row['t']:<6g} L2(phi_g) {row['L2_phi_g']:.2e} "
+                      f"L2(phi_s) {row['L2_phi_s']:.2e} cavities {row['cavities_error']:+d} "
+                      f"width {100 * row['width_rel_error']:5.1f} % packing {row['packing_phi_s_error']:.1e} "
+                      f"wall {row['wall_time']:6.1f} s")
+        print(f"{outdir / 'work_precision.csv'}\n{png}")
+    return 0
