@@ -100,14 +100,21 @@ def main(argv=None) -> int:
                 print(f"{name:20s} INVALID: {e}")
         return 0
 
-    if args.command == "lsa":
+    def three_phase_scene(what):
+        """The scene of args, which must be a three-phase one; None (after one line) if not."""
         try:
             sc = scenes.load(args.scene, args.set)
             if sc.model != "three-phase":
-                raise scenes.SceneError(f"lsa: scene '{sc.name}' has model '{sc.model}'; the analysis is of "
-                                        "the three-phase base state (e.g. the cavity scene)")
+                raise scenes.SceneError(f"{what}: scene '{sc.name}' has model '{sc.model}'; it needs a "
+                                        "three-phase scene (e.g. cavity)")
+            return sc
         except scenes.SceneError as e:
             print(f"error: {e}", file=sys.stderr)
+            return None
+
+    if args.command == "lsa":
+        sc = three_phase_scene("lsa")
+        if sc is None:
             return 2
         from solver import lsa as lsa_cli
         out = args.output or Path("output") / f"lsa-{sc.name}"
@@ -122,13 +129,7 @@ def main(argv=None) -> int:
         return 0
 
     if args.command == "bench":
-        try:
-            sc = scenes.load(args.scene, args.set)
-            if sc.model != "three-phase":
-                raise scenes.SceneError(f"bench accuracy: scene '{sc.name}' is not a three-phase scene "
-                                        "(its metrics are cavities)")
-        except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
+        if three_phase_scene("bench accuracy") is None:
             return 2
         import petsc4py
         petsc4py.init([sys.argv[0]] + petsc_args)
