@@ -7,6 +7,14 @@ import sys
 from pathlib import Path
 
 
+def _set_of_runs_options(p, default_output: str) -> None:
+    """Options shared by the commands that run sets of runs (sweep, study, bench)."""
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every member")
+    p.add_argument("--output", "-o", type=Path, help=f"output directory (default: {default_output})")
+    p.add_argument("--ranks-per-run", type=int, default=1, help="MPI ranks per member (default 1)")
+    p.add_argument("--quiet", "-q", action="store_true")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m solver",
                                  description="Fluid-fluid phase separation in a soft porous medium (1D, FEniCSx/PETSc).")
@@ -42,10 +50,7 @@ def _parser() -> argparse.ArgumentParser:
                                     "parameter), one run per rank at a time, then write sweep.csv, "
                                     "sweep.json and sweep.png. Finished members are not run again.")
     sw.add_argument("sweep", nargs="?", default="deformability", help="built-in sweep name or TOML file")
-    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every member")
-    sw.add_argument("--output", "-o", type=Path, help="output directory (default: output/<sweep name>)")
-    sw.add_argument("--ranks-per-run", type=int, default=1, help="MPI ranks per member (default 1)")
-    sw.add_argument("--quiet", "-q", action="store_true")
+    _set_of_runs_options(sw, "output/<sweep name>")
 
     st = sub.add_parser("study", help="studies: cavity-size",
                         description="cavity-size: for each D an ensemble of seeded cavity runs (one per rank at "
@@ -54,10 +59,7 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("study", choices=["cavity-size"])
     st.add_argument("--D", type=float, nargs="+", default=[1.1, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0])
     st.add_argument("--members", type=int, default=50, help="seeds per D (default 50, as in the paper)")
-    st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every member")
-    st.add_argument("--output", "-o", type=Path, help="output directory (default: output/cavity-size)")
-    st.add_argument("--ranks-per-run", type=int, default=1)
-    st.add_argument("--quiet", "-q", action="store_true")
+    _set_of_runs_options(st, "output/cavity-size")
 
     be = sub.add_parser("bench", help="benchmarks: accuracy (work-precision)",
                         description="accuracy: the scene at several meshes, time tolerances and BDF orders "
@@ -66,10 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     be.add_argument("bench", choices=["accuracy"])
     be.add_argument("scene", nargs="?", default="cavity")
     be.add_argument("--times", type=float, nargs="+", default=[0.004, 1.0])
-    be.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    be.add_argument("--output", "-o", type=Path)
-    be.add_argument("--ranks-per-run", type=int, default=1)
-    be.add_argument("--quiet", "-q", action="store_true")
+    _set_of_runs_options(be, "output/bench-accuracy-<scene>")
 
     pl = sub.add_parser("plot", help="plot a run's profiles and energy",
                         description="Write profiles.png (fields at the output times, light to dark) and "
