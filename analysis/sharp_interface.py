@@ -76,8 +76,11 @@ def _I(p, weight):
 def _solve(p, I1, I2, method):
     phi0, Q0, D = p["phi0"], p["Q0"], p["D"]
     g = lambda phi1: I2(phi1) - I1(phi1) + I1(phi0) - I2(phi0) - Q0 * D  # noqa: E731
-    lo = 1e-9
-    phi1 = optimize.brentq(g, lo, phi0 - 1e-14, xtol=1e-14, rtol=1e-14)
+    lo, hi = 1e-9, phi0 - 1e-14
+    if g(lo) * g(hi) > 0:
+        raise ValueError(f"no sharp-interface steady state with porosity in ({lo:g}, phi0) for "
+                         f"Q0 D = {Q0 * D:g}: the flow compacts the packing beyond phi -> 0")
+    phi1 = optimize.brentq(g, lo, hi, xtol=1e-14, rtol=1e-14)
     delta = 1 + (I1(phi1) - I1(phi0)) / (Q0 * D)
 
     # x(phi) = delta - (I1(phi) - I1(phi0))/(Q0 D) is explicit and monotone: tabulate it

@@ -56,15 +56,29 @@ def J_of(phi, p):
     return (1 - p["phi0"]) / (1 - phi)
 
 
-#: measure of the terms tested with v itself (not v_x): vertex quadrature lumps their mass,
-#: so that nodal values decide them (a discrete maximum principle for the damage, the logs
-#: evaluated only at the nodes, where the solver checks the bounds)
-LUMPED = ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+def lumped(v):
+    """Measure of the terms tested with v itself (not v_x): Gauss-Lobatto points at the nodes of
+    v's (GLL-node) Lagrange element, which lumps their mass, so that nodal values decide them (a
+    discrete maximum principle for the damage, the logs evaluated only at the nodes, where the
+    solver checks the bounds). Degree 1: the trapezoidal (vertex) rule."""
+    k = _degree(v)
+    return ufl.dx(metadata={"quadrature_rule": "GLL", "quadrature_degree": 2 * k - 1})
 
 
-def weak_derivative(f, var, grad_var, v, dxv=LUMPED):
+def dxg(v):
+    """Measure of the terms tested with v_x: a fixed Gauss rule (k + 1 points for degree k), the same
+    for the residual and its Jacobian, so that Newton sees the exact derivative of what it solves."""
+    return ufl.dx(metadata={"quadrature_degree": 2 * _degree(v)})
+
+
+def _degree(v) -> int:
+    """Polynomial degree of a test function (or a component of a mixed one)."""
+    return max(1, ufl.algorithms.estimate_total_polynomial_degree(v))
+
+
+def weak_derivative(f, var, grad_var, v):
     """Weak form of delta(integral f dx)/delta var in direction v (var, grad_var: ufl.variable)."""
-    return ufl.diff(f, var) * v * dxv + ufl.diff(f, grad_var) * _dx(v) * ufl.dx
+    return ufl.diff(f, var) * v * lumped(v) + ufl.diff(f, grad_var) * _dx(v) * dxg(v)
 
 
 def effective_stress(phi, d, p: Mapping):
@@ -119,8 +133,8 @@ def _gas_liquid(u, u_t, v, p, terms):
     s = uniaxial_state(Pg, 1 - Pg, Gg, -Gg, 0, 0, p, solid=False)
     f = energy.psi(s, p, terms)
     mobility = p["Mr"] * phi_g * (1 - phi_g)
-    residual = u_t[0] * q * LUMPED + mobility * _dx(nu_g) * _dx(q) * ufl.dx \
-        + nu_g * w * LUMPED - weak_derivative(f, Pg, Gg, w)
+    residual = u_t[0] * q * lumped(q) + mobility * _dx(nu_g) * _dx(q) * dxg(q) \
+        + nu_g * w * lumped(w) - weak_derivative(f, Pg, Gg, w)
     return Forms(residual=residual, energy=f * ufl.dx,
                  totals={"gas": phi_g * ufl.dx},
                  outputs={"phi_g": phi_g, "phi_l": 1 - phi_g, "nu_g": nu_g},
@@ -138,7 +152,7 @@ GAS_LIQUID = Model(
 
 def exchange_potentials(f, variables, tests):
     """Weak forms nu_a v_a - delta E/delta phi_a [v_a] for (nu_a, (Pa, Ga), v_a) triples."""
-    return sum(nu * v * LUMPED - weak_derivative(f, P, G, v) for nu, (P, G), v in zip(*variables, tests))
+    return sum(nu * v * lumped(v) - weak_derivative(f, P, G, v) for nu, (P, G), v in zip(*variables, tests))
 
 
 def flux_potentials(phi_g, phi_l, grad_nu_g, grad_nu_l):
@@ -177,8 +191,8 @@ def _three_phase(u, u_t, v, p, terms, potentials="derived"):
         dmu_l = dmu_l + _dx(printed_Pi_l_correction(phi_g, phi_l, p))
     J_g, J_phi = relative_fluxes(phi_g, phi, dmu_g, dmu_l, p)
     Q0 = p["Q0"] if "Q0" in p else 0
-    residual = (u_t[0] * q + u_t[1] * r) * LUMPED \
-        - (Q0 * phi_g + J_g) * _dx(q) * ufl.dx - (Q0 * phi + J_phi) * _dx(r) * ufl.dx \
+    residual = (u_t[0] * q + u_t[1] * r) * lumped(q) \
+        - (Q0 * phi_g + J_g) * _dx(q) * dxg(q) - (Q0 * phi + J_phi) * _dx(r) * dxg(r) \
         + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (vg, vl)) \
         + weak_derivative(f, D, Gd, e)
     phi_s = 1 - phi
@@ -216,7 +230,7 @@ def _liquid_solid(u, u_t, v, p, terms):
     _, dmu_l = flux_potentials(0, phi, 0, _dx(nu_l))
     w_l = -phi * dmu_l
     Q0 = p["Q0"]
-    residual = u_t[0] * r * LUMPED - (Q0 * phi + (1 - phi) * w_l - Q0) * _dx(r) * ufl.dx \
+    residual = u_t[0] * r * lumped(r) - (Q0 * phi + (1 - phi) * w_l - Q0) * _dx(r) * dxg(r) \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (vl,)) \
         + weak_derivative(f, D, Gd, e)
     return Forms(residual=residual, energy=f * ufl.dx,

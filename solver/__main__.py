@@ -10,9 +10,15 @@ from pathlib import Path
 def _set_of_runs_options(p, default_output: str) -> None:
     """Options shared by the commands that run sets of runs (sweep, study, bench)."""
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every member")
+    _preset_option(p)
     p.add_argument("--output", "-o", type=Path, help=f"output directory (default: {default_output})")
     p.add_argument("--ranks-per-run", type=int, default=1, help="MPI ranks per member (default 1)")
     p.add_argument("--quiet", "-q", action="store_true")
+
+
+def _preset_option(p) -> None:
+    p.add_argument("--preset", help="numerical preset of the scene: default, or one the scene defines "
+                                    "(fast, accurate; see README 'Presets'); same as --set preset=NAME")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -26,6 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene value: a parameter (Mr=20) or section.key (mesh.cells=2000, "
                         "solver.petsc.snes_monitor=true); repeatable")
+    _preset_option(r)
     r.add_argument("--output", "-o", type=Path, help="output directory (default: output/<scene name>)")
     r.add_argument("--restart", metavar="CHECKPOINT",
                    help="continue from a checkpoint (its directory, a checkpoints/ directory or a run's "
@@ -61,14 +68,20 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--members", type=int, default=50, help="seeds per D (default 50, as in the paper)")
     _set_of_runs_options(st, "output/cavity-size")
 
-    be = sub.add_parser("bench", help="benchmarks: accuracy (work-precision)",
+    be = sub.add_parser("bench", help="benchmarks: accuracy (work-precision), extremes (stability suite)",
                         description="accuracy: the scene at several meshes, time tolerances and BDF orders "
                                     "against a 4000-cell, tol 1e-7 reference of the same seed; errors of "
-                                    "fields and metrics at --times, cost as wall time and counts.")
-    be.add_argument("bench", choices=["accuracy"])
-    be.add_argument("scene", nargs="?", default="cavity")
-    be.add_argument("--times", type=float, nargs="+", default=[0.004, 1.0])
-    _set_of_runs_options(be, "output/bench-accuracy-<scene>")
+                                    "fields and metrics at --times, cost as wall time and counts. "
+                                    "extremes: the cases of run/suites/extremes.toml (each parameter toward its "
+                                    "extreme), each run checked against the contract (completes within "
+                                    "bounds, or stops with a diagnostic and a readable checkpoint); "
+                                    "writes extremes.csv.")
+    be.add_argument("bench", choices=["accuracy", "extremes"])
+    be.add_argument("scene", nargs="?", help="accuracy: the scene (default cavity)")
+    be.add_argument("--times", type=float, nargs="+", default=[0.004, 1.0], help="accuracy: comparison times")
+    be.add_argument("--tier", choices=["quick", "long", "all"], default="all", help="extremes: which cases")
+    be.add_argument("--case", nargs="+", help="extremes: only these cases")
+    _set_of_runs_options(be, "output/bench-accuracy-<scene> or output/extremes")
 
     pl = sub.add_parser("plot", help="plot a run's profiles and energy",
                         description="Write profiles.png (fields at the output times, light to dark) and "
@@ -88,6 +101,8 @@ def main(argv=None) -> int:
         i = argv.index("--")
         argv, petsc_args = argv[:i], argv[i + 1:]
     args = _parser().parse_args(argv)
+    if getattr(args, "preset", None):
+        args.set = [f"preset={args.preset}", *args.set]
 
     from solver import scene as scenes
     if args.command == "scenes":
@@ -127,8 +142,29 @@ def main(argv=None) -> int:
             return 2
         return 0
 
+    if args.command == "bench" and args.bench == "extremes":
+        from solver import extremes
+        try:
+            if args.scene:
+                raise scenes.SceneError("bench extremes takes no scene (its cases name theirs); select cases "
+                                        "with --case or --tier")
+            extremes.load_cases(args.tier, args.case, args.set)
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        import petsc4py
+        petsc4py.init([sys.argv[0]] + petsc_args)
+        return extremes.bench(args.tier, args.case, args.set, args.output, args.ranks_per_run, args.quiet)
+
     if args.command == "bench":
-        if three_phase_scene("bench accuracy") is None:
+        args.scene = args.scene or "cavity"
+        try:
+            sc = scenes.load(args.scene, args.set)
+            if sc.model not in ("three-phase", "gas-liquid"):
+                raise scenes.SceneError(f"bench accuracy: scene '{sc.name}' has model '{sc.model}'; it "
+                                        "compares three-phase (cavity) or gas-liquid scenes")
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
             return 2
         import petsc4py
         petsc4py.init([sys.argv[0]] + petsc_args)
@@ -187,6 +223,9 @@ def main(argv=None) -> int:
             ckpt = checkpoint.locate(args.restart)
             data = scenes.from_resolved(checkpoint.read_meta(ckpt)["scene"])
             for key, value in scenes.parse_set(args.set):
+                if key == "preset":
+                    raise scenes.SceneError("--preset/--set preset: a restart continues with the checkpoint's "
+                                            "mesh and settings; change solver.* keys with --set instead")
                 scenes._apply_set(data, key, value)
             sc = scenes.validate(data, source=f"checkpoint {ckpt}")
             outdir = args.output or ckpt.parent.parent

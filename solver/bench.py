@@ -20,8 +20,11 @@ from solver import fields, scene as scenes
 from solver.studies import run_members
 
 REFERENCE = ["mesh.cells=4000", "solver.rtol=1e-7", "solver.atol=1e-7"]
-VARIANTS = [(c, tol, 2) for c in (250, 500, 1000, 2000) for tol in (1e-3, 1e-4, 1e-5)] + \
-           [(1000, 1e-4, 1), (1000, 1e-4, 3)]
+#: (cells, time tolerance, BDF order, element degree)
+VARIANTS = [(c, tol, 2, 1) for c in (250, 500, 1000, 2000) for tol in (1e-3, 1e-4, 1e-5)] + \
+           [(1000, 1e-4, 1, 1), (1000, 1e-4, 3, 1), (250, 1e-5, 2, 2), (500, 1e-5, 2, 2)]
+#: per model: the fields compared in L2 and the metrics compared
+FIELDS = {"three-phase": ("phi_g", "phi_s"), "gas-liquid": ("phi_g",)}
 
 
 def _profile_at(outdir, name, t):
@@ -43,10 +46,12 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
     out_times = "time.output_times=[" + ", ".join(repr(float(t)) for t in times) + "]"
     base = list(overrides) + [out_times]
     members = [("reference", scenes.load(scene_name, base + REFERENCE))]
-    for cells, tol, order in VARIANTS:
-        members.append((f"cells={cells}_tol={tol:g}_bdf{order}",
+    for cells, tol, order, degree in VARIANTS:
+        members.append((f"cells={cells}_tol={tol:g}_bdf{order}" + (f"_P{degree}" if degree > 1 else ""),
                         scenes.load(scene_name, base + [f"mesh.cells={cells}", f"solver.rtol={tol}",
-                                                        f"solver.atol={tol}", f"solver.order={order}"])))
+                                                        f"solver.atol={tol}", f"solver.order={order}",
+                                                        f"mesh.degree={degree}"])))
+    model = members[0][1].model
     rows = run_members(members, outdir, ranks_per_run, comm, quiet)
     if comm.rank != 0:
         return 0
@@ -56,19 +61,24 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
         if r["status"] != "completed":
             continue
         for t in times:
-            row = {"variant": name, "cells": sc.mesh["cells"], "tol": sc.solver["rtol"],
-                   "bdf_order": sc.solver["order"], "t": t}
-            for f in ("phi_g", "phi_s"):
+            row = {"variant": name, "cells": sc.mesh["cells"], "degree": sc.mesh["degree"],
+                   "tol": sc.solver["rtol"], "bdf_order": sc.solver["order"], "t": t}
+            for f in FIELDS[model]:
                 xr, vr = _profile_at(ref_dir, f, t)
                 x, v = _profile_at(outdir / name, f, t)
                 row[f"L2_{f}"] = float(np.sqrt(np.trapezoid((np.interp(xr, x, v) - vr) ** 2, xr)))
             mr, _ = _metrics_at(ref_dir, t)
             m, s = _metrics_at(outdir / name, t)
-            row["cavities"] = m.get("cavities")
-            row["cavities_error"] = m.get("cavities", 0) - mr.get("cavities", 0)
-            w, wr = m.get("cavity_width_mean", 0.0), mr.get("cavity_width_mean", 0.0)
-            row["width_rel_error"] = abs(w - wr) / wr if wr else abs(w)
-            row["packing_phi_s_error"] = abs(m.get("packing_phi_s", np.nan) - mr.get("packing_phi_s", np.nan))
+            if model == "three-phase":
+                row["cavities"] = m.get("cavities")
+                row["cavities_error"] = m.get("cavities", 0) - mr.get("cavities", 0)
+                w, wr = m.get("cavity_width_mean", 0.0), mr.get("cavity_width_mean", 0.0)
+                row["width_rel_error"] = abs(w - wr) / wr if wr else abs(w)
+                row["packing_phi_s_error"] = abs(m.get("packing_phi_s", np.nan) - mr.get("packing_phi_s", np.nan))
+            else:
+                row["domains"] = m.get("domains")
+                row["domains_error"] = m.get("domains", 0) - mr.get("domains", 0)
+                row["phi_g_max_error"] = abs(m.get("phi_g_max", np.nan) - mr.get("phi_g_max", np.nan))
             for k in ("wall_time", "steps", "rejected", "newton_iterations", "linear_iterations",
                       "residual_assemblies", "jacobian_assemblies"):
                 row[k] = s.get(k)
@@ -79,13 +89,18 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
         w.writeheader()
         w.writerows(table)
     from solver import plot
-    png = plot.work_precision(outdir, table, times)
+    png = plot.work_precision(outdir, table, times, FIELDS[model][-1])
     if not quiet:
         for row in table:
-            if row["variant"] != "reference":
-                print(f"{row['variant']:>26s} t = {row['t']:<6g} L2(phi_g) {row['L2_phi_g']:.2e} "
-                      f"L2(phi_s) {row['L2_phi_s']:.2e} cavities {row['cavities_error']:+d} "
-                      f"width {100 * row['width_rel_error']:5.1f} % packing {row['packing_phi_s_error']:.1e} "
-                      f"wall {row['wall_time']:6.1f} s")
+            if row["variant"] == "reference":
+                continue
+            errs = "  ".join(f"L2({f}) {row[f'L2_{f}']:.2e}" for f in FIELDS[model])
+            if model == "three-phase":
+                errs += (f"  cavities {row['cavities_error']:+d}  width {100 * row['width_rel_error']:5.1f} %"
+                         f"  packing {row['packing_phi_s_error']:.1e}")
+            else:
+                errs += f"  domains {row['domains_error']:+d}  max phi_g {row['phi_g_max_error']:.1e}"
+            print(f"{row['variant']:>28s} t = {row['t']:<6g} {errs}  wall {row['wall_time']:6.1f} s "
+                  f"steps {row['steps']}")
         print(f"{outdir / 'work_precision.csv'}\n{png}")
     return 0

@@ -118,7 +118,7 @@ def liquid_solid(problem, profiles: dict, threshold: float) -> dict:
     half = 0.5 * (1 - phi0)
     i = int(np.argmax(phi_s >= half))
     if phi_s[i] < half:
-        delta = float("nan")
+        delta = None   # the packing has no edge (no node reaches half the relaxed solid fraction)
     elif i == 0:
         delta = float(x[0])
     else:  # linear interpolation between the nodes around the crossing
@@ -138,7 +138,10 @@ def sharp_interface_reference(problem):
     if "sharp_interface" not in cache:
         p = problem.scene.parameters
         ok = p.get("Q0", 0) > 0 and problem.comm.rank == 0
-        cache["sharp_interface"] = si.quadrature(p) if ok else None
+        try:
+            cache["sharp_interface"] = si.quadrature(p) if ok else None
+        except ValueError:   # no steady sharp-interface state for these parameters: no reference
+            cache["sharp_interface"] = None
     return cache["sharp_interface"]
 
 

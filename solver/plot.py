@@ -129,21 +129,27 @@ def cavity_size(outdir: Path, table) -> Path:
     return _save(fig, Path(outdir) / "cavity_size.png")
 
 
-def work_precision(outdir: Path, table, times) -> Path:
-    """L2 error of phi_s against wall time, one panel per checked time (work-precision)."""
+def work_precision(outdir: Path, table, times, field: str = "phi_s") -> Path:
+    """L2 error of a field against wall time, one panel per checked time (work-precision);
+    markers: BDF order (P2 variants hollow), colour: time tolerance, labels: cells."""
     fig, axes = plt.subplots(1, len(times), figsize=(5 * len(times), 3.8), squeeze=False)
     for ax, t in zip(axes[0], times):
         rows = [r for r in table if r["t"] == t and r["variant"] != "reference"]
         for order, marker in ((1, "v"), (2, "o"), (3, "^")):
             for tol, color in ((1e-3, "tab:red"), (1e-4, "tab:blue"), (1e-5, "tab:green")):
-                sel = [r for r in rows if r["bdf_order"] == order and r["tol"] == tol]
-                if sel:
-                    ax.loglog([r["wall_time"] for r in sel], [max(r["L2_phi_s"], 1e-16) for r in sel],
-                              marker=marker, color=color, ls="-" if order == 2 else "none",
-                              label=f"BDF{order}, tol {tol:g}")
+                for degree in (1, 2, 3):
+                    sel = [r for r in rows if r["bdf_order"] == order and r["tol"] == tol
+                           and r.get("degree", 1) == degree]
+                    if not sel:
+                        continue
+                    key = f"L2_{field}"
+                    ax.loglog([r["wall_time"] for r in sel], [max(r[key], 1e-16) for r in sel],
+                              marker=marker, color=color, ls="-" if order == 2 and degree == 1 else "none",
+                              mfc=color if degree == 1 else "none",
+                              label=f"BDF{order}, tol {tol:g}" + (f", P{degree}" if degree > 1 else ""))
                     for r in sel:
-                        ax.annotate(str(r["cells"]), (r["wall_time"], max(r["L2_phi_s"], 1e-16)), fontsize=6)
-        ax.set_xlabel("wall time [s]"), ax.set_ylabel(r"L2 error of $\phi_s$")
+                        ax.annotate(str(r["cells"]), (r["wall_time"], max(r[key], 1e-16)), fontsize=6)
+        ax.set_xlabel("wall time [s]"), ax.set_ylabel(f"L2 error of {field}")
         ax.set_title(f"t = {t:g}", fontsize=9)
         ax.legend(fontsize=7)
     return _save(fig, Path(outdir) / "work_precision.png")

@@ -198,7 +198,8 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     model = MODELS[scene.model]
     mesh = make_mesh(scene, comm) if mesh is None else mesh
     degree = scene.mesh["degree"]
-    el = basix.ufl.element("Lagrange", mesh.basix_cell(), degree)
+    # nodes at the Gauss-Lobatto points (equispaced for degree <= 2), where forms.uniaxial.lumped integrates
+    el = basix.ufl.element("Lagrange", mesh.basix_cell(), degree, basix.LagrangeVariant.gll_warped)
     W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([el] * len(model.fields)))
 
     mpc = dolfinx_mpc.MultiPointConstraint(W)
@@ -241,11 +242,12 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
         totals={k: dolfinx.fem.form(f) for k, f in forms.totals.items()},
         sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps])
 
-    V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", degree))
+    V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))    # outputs at the vertices (XDMF)
     for name, expr in forms.outputs.items():
         fn = dolfinx.fem.Function(V1, name=name)
         problem.outputs[name] = (fn, dolfinx.fem.Expression(expr, V1.element.interpolation_points()))
+    Vk = dolfinx.fem.functionspace(mesh, el)                 # bounds at every node of the unknowns
     for name, expr in forms.positive.items():
-        fn = dolfinx.fem.Function(V1, name=name)
-        problem.positivity[name] = (fn, dolfinx.fem.Expression(expr, V1.element.interpolation_points()))
+        fn = dolfinx.fem.Function(Vk, name=name)
+        problem.positivity[name] = (fn, dolfinx.fem.Expression(expr, Vk.element.interpolation_points()))
     return problem

@@ -19,6 +19,10 @@ from solver.problem import build
 from solver.scene import Scene, validate
 
 
+#: consecutive retries (each with a quarter of the step) of a step that leaves the bounds
+BOUND_RETRIES = 12
+
+
 class RunFailure(RuntimeError):
     """A run that cannot go on; the message says what, where and when."""
 
@@ -79,29 +83,42 @@ def _clear_previous_run(outdir: Path, comm) -> None:
     comm.barrier()
 
 
-def _locate_bad(problem, t, step) -> str | None:
-    """Check the positive quantities and NaNs at the nodes; describe the first violation."""
-    bad = None
+def _bounds(problem) -> dict:
+    """Minimum over the nodes of each quantity that must stay positive, and where: {name: (min, x)}."""
+    V = next(iter(problem.positivity.values()))[0].function_space
+    nloc = V.dofmap.index_map.size_local
+    xs = V.tabulate_dof_coordinates()[:nloc, 0]
+    out = {}
+    for name, (fn, expr) in problem.positivity.items():
+        fn.interpolate(expr)
+        vals = np.nan_to_num(fn.x.array[:nloc], nan=-np.inf)
+        i = int(np.argmin(vals)) if vals.size else -1
+        local = (float(vals[i]), float(xs[i])) if vals.size else (np.inf, np.nan)
+        out[name] = min(problem.comm.allgather(local))
+    return out
+
+
+def _describe(bounds: dict) -> str:
+    return ", ".join(f"min {k} = {v:.3e} at x = {x:.6f}" for k, (v, x) in bounds.items())
+
+
+def _locate_bad(problem, t, step) -> tuple[str | None, dict]:
+    """Check for NaNs and the positive quantities at the nodes; describe the first violation.
+    Also returns the minimum of each positive quantity over the mesh."""
     n = problem.n_owned()
+    bad = None
     if not np.all(np.isfinite(problem.u.x.array[:n])):
         i = int(np.flatnonzero(~np.isfinite(problem.u.x.array[:n]))[0])
-        bad = (0.0, f"non-finite value in the solution (local dof {i})")
-    else:
-        V = next(iter(problem.outputs.values()))[0].function_space
-        nloc = V.dofmap.index_map.size_local
-        xs = V.tabulate_dof_coordinates()[:nloc, 0]
-        for name, (fn, expr) in problem.positivity.items():
-            fn.interpolate(expr)
-            vals = fn.x.array[:nloc]
-            if vals.size and vals.min() <= 0:
-                i = int(np.argmin(vals))
-                bad = (float(vals[i]), f"{name} = {vals[i]:.3e} <= 0 at x = {xs[i]:.6f}")
-                break
-    found = problem.comm.allgather(bad)
-    for b in found:
-        if b is not None:
-            return f"{b[1]} at t = {t:.6e} (step {step})"
-    return None
+        f = next(f for f in problem.model.fields if i in set(problem.field_dofs(f).tolist()))
+        bad = f"non-finite {f} in the solution"
+    bad = next((b for b in problem.comm.allgather(bad) if b), None)
+    bounds = _bounds(problem)
+    minima = {k: v for k, (v, _) in bounds.items()}
+    if bad is None:
+        bad = next((f"{k} = {v:.3e} <= 0 at x = {x:.6f}" for k, (v, x) in bounds.items() if not v > 0), None)
+    if bad:
+        return f"{bad} at t = {t:.6e} (step {step})", minima
+    return None, minima
 
 
 def run(scene: Scene, outdir: Path, restart: str | None = None, quiet: bool = False,
@@ -137,10 +154,19 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
         progress.message(f"restart from {ckpt} at t = {t:.6e} (step {base['steps']}) on {comm.size} rank(s)")
     else:
         _clear_previous_run(outdir, comm)
-        problem = build(scene, comm)
-        eta = perturbation(scene.initial, scene.mesh["domain"], comm, scene.mesh["periodic"])
-        interpolate_fields(problem, initial_values(scene, eta))
-        problem.solve_algebraic()
+        try:
+            problem = build(scene, comm)
+            eta = perturbation(scene.initial, scene.mesh["domain"], comm, scene.mesh["periodic"])
+            interpolate_fields(problem, initial_values(scene, eta))
+            problem.solve_algebraic()
+        except (RuntimeError, PETSc.Error) as e:
+            reason = f"set-up of the initial state failed: {e}"
+            output.write_json(outdir / "summary.json", {
+                "scene": scene.name, "model": scene.model, "status": "failed", "reason": reason,
+                "t_final": scene.time["t0"], "steps": 0, "scene_resolved": scene.as_dict(),
+                "versions": output.versions(), "command": output.command_line(), "ranks": comm.size,
+                "last_checkpoint": None}, comm)
+            raise RunFailure(reason) from None
         t, dt = scene.time["t0"], scene.solver["dt0"]
         base = {"steps": 0, "rejected": 0, "snes_failures": 0, "newton_iterations": 0,
                 "linear_iterations": 0}
@@ -184,15 +210,24 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
             **c, "residual_assemblies": problem.assemblies["residual"] + base.get("residual_assemblies", 0),
             "jacobian_assemblies": problem.assemblies["jacobian"] + base.get("jacobian_assemblies", 0),
             "wall_time": time.perf_counter() - wall0 + prev.get("wall_time", 0.0) * bool(restart),
+            # set-up (mesh, forms, JIT, initial state) and the time loop, this segment
+            "setup_time": loop0[0] - wall0,
+            "loop_time": time.perf_counter() - loop0[0] if loop0[0] > wall0 else 0.0,
             "conserved": {"start": start_totals, "end": totals_end, "relative_drift": drift},
             "free_energy": energy_rows, "metrics": metric_rows,
             "last_checkpoint": last_ckpt[0],
+            "bounds_min": bounds_min,   # minimum over the nodes and the accepted steps
+            "bound_rejections": bound_rejections[0],   # steps retried because they left the bounds
         })
         if extra:
             summary.update(extra)
         output.write_json(outdir / "summary.json", summary, comm)
 
-    t_now, dt_now, last_ckpt = [t], [dt], [None]
+    t_now, dt_now, last_ckpt, loop0 = [t], [dt], [None], [wall0]
+    bound_retries, bound_rejections = [0], [base.get("bound_rejections", 0)]
+    bounds_min = dict(prev.get("bounds_min", {})) if restart else {}
+    if restart is None:
+        bounds_min.update(_locate_bad(problem, t, 0)[1])
 
     x = problem.create_vector()
     problem.get_state(x)
@@ -203,7 +238,8 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
         meta = {"t": t_now[0], "dt": dt_now[0], "segment": segment, "scene": scene.as_dict(),
                 "counts": {**_totals(base, stepping.counts(ts)),
                            "residual_assemblies": problem.assemblies["residual"] + base.get("residual_assemblies", 0),
-                           "jacobian_assemblies": problem.assemblies["jacobian"] + base.get("jacobian_assemblies", 0)},
+                           "jacobian_assemblies": problem.assemblies["jacobian"] + base.get("jacobian_assemblies", 0),
+                           "bound_rejections": bound_rejections[0]},
                 "start_totals": start_totals, "ranks": comm.size}
         meta["counts"]["steps"] = ts.getStepNumber()
         path = checkpoint.write(problem, outdir, meta, keep=scene.checkpoint["keep"])
@@ -215,8 +251,17 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
         do_checkpoint()
     write_summary("running", ts)
 
+    def restore_last_accepted():
+        """Back to the state before the failed step and checkpoint it (a good state to restart from)."""
+        x_prev.copy(x)
+        problem.set_state(x)
+        if ts.getTime() > t_now[0]:   # TS accepted the violating step: undo its count
+            ts.setStepNumber(ts.getStepNumber() - 1)
+        do_checkpoint()
+
     cp = scene.checkpoint
     last_cp_step, last_cp_wall = ts.getStepNumber(), time.perf_counter()
+    loop0[0] = time.perf_counter()
     y, x_prev = x.duplicate(), x.duplicate()
     steady_tol = scene.time["steady_tol"]
     evolving = np.concatenate([problem.field_dofs(f) for f in problem.model.fields
@@ -243,14 +288,36 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
                 reason_ts = ts.getConvergedReason()
             t = ts.getTime()
             if reason_ts < 0:
+                restore_last_accepted()
                 raise RunFailure(f"time stepping failed ({_ts_reason(reason_ts)}: {ts.getStepRejections()} "
-                                 f"rejected steps, {ts.getSNESFailures()} Newton failures) at t = {t:.6e}, "
-                                 f"step {ts.getStepNumber()}, dt = {ts.getTimeStep():.3e}")
-            ts.monitor(ts.getStepNumber(), t, x)   # PETSc monitors (-ts_monitor ...)
+                                 f"rejected steps, {ts.getSNESFailures()} Newton failures) after t = "
+                                 f"{t_now[0]:.6e}, step {ts.getStepNumber()}, last dt tried {ts.getTimeStep():.3e}; "
+                                 f"state there: {_describe(_bounds(problem))}; checkpoint of that state: "
+                                 f"{last_ckpt[0]}")
             problem.set_state(x)
-            bad = _locate_bad(problem, t, ts.getStepNumber())
+            bad, minima = _locate_bad(problem, t, ts.getStepNumber())
+            if bad and bound_retries[0] < BOUND_RETRIES:
+                # a step that leaves the admissible set is rejected like a failed one: back to
+                # t_prev with a quarter of the step
+                dt_bad = t - t_prev
+                ts.rollBack()
+                x_prev.copy(x)
+                problem.set_state(x)
+                t = t_prev
+                ts.setTime(t)
+                ts.setTimeStep(0.25 * dt_bad)
+                bound_retries[0] += 1
+                bound_rejections[0] += 1
+                continue
             if bad:
-                raise RunFailure(f"bound violated: {bad}")
+                restore_last_accepted()
+                raise RunFailure(f"bound violated: {bad}, also after {BOUND_RETRIES} retries with smaller steps; "
+                                 f"the step from t = {t_now[0]:.6e} was not kept, checkpoint of the last good "
+                                 f"state: {last_ckpt[0]}")
+            bound_retries[0] = 0
+            ts.monitor(ts.getStepNumber(), t, x)   # PETSc monitors (-ts_monitor ...)
+            for k, v in minima.items():
+                bounds_min[k] = min(bounds_min.get(k, np.inf), v)
             t_now[0], dt_now[0] = t, ts.getTimeStep()
             energy_rows.append([t, problem.free_energy()])
             while out_times and out_times[0] <= t * (1 + 1e-12):
@@ -275,6 +342,14 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
             c = stepping.counts(ts)
             progress.step(t, ts.getTimeStep(), c["steps"], c["newton_iterations"] + base["newton_iterations"],
                           c["rejected"] + base["rejected"])
+            if ts.getStepNumber() >= scene.solver["max_steps"] and t < t_end * (1 - 1e-12):
+                status = "stopped"
+                reason = (f"solver.max_steps = {scene.solver['max_steps']} reached at t = {t:.6e}; "
+                          "continue with --restart and a larger solver.max_steps")
+                if not out_times or out_times[0] > t:
+                    record_output(t)
+                do_checkpoint()
+                break
             now = time.perf_counter()
             due = (cp["every_steps"] and ts.getStepNumber() - last_cp_step >= cp["every_steps"]) or \
                   (cp["every_seconds"] and now - last_cp_wall >= cp["every_seconds"])
@@ -283,7 +358,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
                 last_cp_step, last_cp_wall = ts.getStepNumber(), now
         else:
             do_checkpoint()
-    except (RunFailure, PETSc.Error) as e:
+    except (RunFailure, PETSc.Error, RuntimeError) as e:
         status, reason, code = "failed", str(e), 1
         progress.on = comm.rank == 0
         progress.message(f"run failed: {reason}\nlast good checkpoint: {last_ckpt[0]}")

@@ -62,7 +62,8 @@ PARAMETERS = {
 #: section -> key -> (type, default (None = required), check or None)
 SCHEMA: dict[str, dict[str, tuple]] = {
     "": {"name": (str, None, None), "description": (str, "", None), "model": (str, None, None),
-         "energy_terms": (list, [], None), "potentials": (str, "derived", None)},
+         "energy_terms": (list, [], None), "potentials": (str, "derived", None),
+         "preset": (str, "default", None), "presets": (dict, {}, None)},
     "mesh": {"cells": (int, 1000, _gt(0)), "domain": (list, [0.0, 1.0], None),
              "degree": (int, 1, _open(0, 4)), "periodic": (bool, True, None)},
     "initial": {"phi_g": (float, 0.0, None), "amplitude": (float, 0.01, _ge(0)),
@@ -103,6 +104,8 @@ class Scene:
     metrics: dict
     source: str
     parameter_expressions: dict = field(default_factory=dict)
+    preset: str = "default"
+    presets: dict = field(default_factory=dict)
 
     def output_times(self) -> list[float]:
         t = self.time
@@ -122,7 +125,8 @@ class Scene:
                 "energy_terms": self.energy_terms, "potentials": self.potentials, "parameters": self.parameters,
                 "mesh": self.mesh, "initial": self.initial, "time": self.time,
                 "solver": self.solver, "checkpoint": self.checkpoint, "metrics": self.metrics,
-                "source": self.source, "parameter_expressions": self.parameter_expressions}
+                "source": self.source, "parameter_expressions": self.parameter_expressions,
+                "preset": self.preset, "presets": self.presets}
 
 
 def available() -> dict[str, Path]:
@@ -194,14 +198,63 @@ def _check(where, check, value):
             raise SceneError(f"{where} = {value!r} is out of range: must be {allowed}")
 
 
+#: what a preset may change: numerics, never physics
+PRESET_SECTIONS = ("mesh", "solver")
+
+
+def _check_presets(presets) -> None:
+    if not isinstance(presets, dict):
+        raise SceneError("[presets] must be a table of named presets, e.g. [presets.fast]")
+    for name, table in presets.items():
+        if name == "default":
+            raise SceneError("presets.default: 'default' is the scene's own values and cannot be redefined")
+        if not isinstance(table, dict):
+            raise SceneError(f"presets.{name} must be a table")
+        for section, values in table.items():
+            if section not in PRESET_SECTIONS or not isinstance(values, dict):
+                raise SceneError(f"presets.{name}.{section}: a preset sets numerics only, in tables "
+                                 f"{', '.join(PRESET_SECTIONS)}")
+            for key in values:
+                if key not in SCHEMA[section]:
+                    raise SceneError(f"presets.{name}.{section}.{key}: unknown key (allowed: "
+                                     f"{', '.join(SCHEMA[section])})")
+
+
+def apply_preset(data: dict, name: str) -> None:
+    """Overlay preset `name` of the scene data on its mesh/solver tables ('default': nothing)."""
+    presets = data.get("presets", {})
+    _check_presets(presets)
+    if name == "default":
+        return
+    if name not in presets:
+        raise SceneError(f"preset = {name!r}: scene '{data.get('name', '?')}' defines "
+                         f"{', '.join(['default', *presets])}")
+    for section, values in presets[name].items():
+        target = data.setdefault(section, {})
+        for key, value in values.items():
+            if key == "petsc":
+                target.setdefault("petsc", {}).update(value)
+            else:
+                target[key] = value
+
+
 def load(name_or_path: str | None = None, overrides: list[str] | None = None) -> Scene:
+    """Scene file, then its preset (the file's `preset` key or --set preset=NAME), then --set."""
     path = resolve_path(name_or_path)
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
-    for key, value in parse_set(overrides or []):
-        _apply_set(data, key, value)
+    sets = parse_set(overrides or [])
+    for key, value in sets:
+        if key == "preset":
+            data["preset"] = value
+    if not isinstance(data.get("preset", "default"), str):
+        raise SceneError(f"preset = {data['preset']!r}: expected a preset name")
+    apply_preset(data, data.get("preset", "default"))
+    for key, value in sets:
+        if key != "preset":
+            _apply_set(data, key, value)
     return validate(data, source=str(path))
 
 
@@ -219,6 +272,9 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
             out[key] = copy.deepcopy(default)
         else:
             out[key] = _coerce(key, typ, data[key])
+    _check_presets(out["presets"])
+    if out["preset"] != "default" and out["preset"] not in out["presets"]:
+        raise SceneError(f"preset = {out['preset']!r}: this scene defines {', '.join(['default', *out['presets']])}")
     if out["model"] not in MODELS:
         raise SceneError(f"model = {out['model']!r}: unknown model; known: {', '.join(MODELS)}")
     model = MODELS[out["model"]]

@@ -19,7 +19,7 @@ DEFAULT_OPTIONS = {
     "ts_adapt_type": "basic",
     "ts_adapt_scale_solve_failed": 0.25,
     "ts_max_snes_failures": -1,
-    "ts_max_reject": 60,           # consecutive rejections of one step before the run fails
+    "ts_max_reject": 25,           # consecutive rejections of one step (dt cut by 4^25 ~ 1e15) before failing
     "snes_type": "newtonls",
     "snes_linesearch_type": "bt",
     "snes_rtol": 1e-9,

@@ -51,8 +51,10 @@ def load_sweep(name_or_path: str, overrides: list[str]) -> tuple[dict, list[tupl
     return spec, members
 
 
-def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WORLD, quiet=False) -> list[dict]:
-    """Run every (name, scene) member into outdir/name; returns one row per member (all ranks)."""
+def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WORLD, quiet=False,
+                keep_failed: bool = False) -> list[dict]:
+    """Run every (name, scene) member into outdir/name; returns one row per member (all ranks).
+    A member that completed before is kept; with keep_failed, so is one that failed."""
     from solver.run import RunFailure, run
     size = max(1, min(ranks_per_run, comm.size))
     groups = comm.size // size
@@ -65,8 +67,9 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
             continue
         out = Path(outdir) / name
         done = out / "summary.json"
-        if done.is_file() and json.loads(done.read_text()).get("status") == "completed":
-            status = "completed (kept)"
+        before = json.loads(done.read_text()).get("status") if done.is_file() else None
+        if before == "completed" or keep_failed and before == "failed":
+            status = f"{before} (kept)"
         else:
             try:
                 code = run(sc, out, quiet=True, comm=sub)

@@ -7,7 +7,7 @@ import ufl
 from mpi4py import MPI
 
 from forms import energy
-from forms.uniaxial import GAS_LIQUID, uniaxial_state, weak_derivative
+from forms.uniaxial import GAS_LIQUID, dxg, lumped, uniaxial_state, weak_derivative
 
 P = {"Mr": 50.0, "chi_gl": 3.5, "Gamma1": 2e-4, "Gamma2": 3e-4, "Gamma3": 1e-4}
 
@@ -48,9 +48,9 @@ def test_potential_and_printed_chemical_potential():
     Pg, Gg = ufl.variable(phi), ufl.variable(phi.dx(0))
     s = uniaxial_state(Pg, 1 - Pg, Gg, -Gg, 0, 0, P, solid=False)
     f = energy.psi(s, P, GAS_LIQUID.terms)
-    derived = dolfinx.fem.assemble_vector(dolfinx.fem.form(weak_derivative(f, Pg, Gg, w, dxv=ufl.dx)))
+    derived = dolfinx.fem.assemble_vector(dolfinx.fem.form(weak_derivative(f, Pg, Gg, w)))
     G = P["Gamma1"] + P["Gamma2"] - P["Gamma3"]
-    hand = (ufl.ln(phi / (1 - phi)) + P["chi_gl"] * (1 - 2 * phi)) * w * ufl.dx + G * phi.dx(0) * w.dx(0) * ufl.dx
+    hand = (ufl.ln(phi / (1 - phi)) + P["chi_gl"] * (1 - 2 * phi)) * w * lumped(w) + G * phi.dx(0) * w.dx(0) * dxg(w)
     hand = dolfinx.fem.assemble_vector(dolfinx.fem.form(hand))
     for b in (derived, hand):
         b.scatter_reverse(dolfinx.la.InsertMode.add)

@@ -1,4 +1,6 @@
 """Scene loading and validation: every bad input is refused with a message naming the key."""
+import tomllib
+
 import pytest
 
 from solver import scene
@@ -71,3 +73,39 @@ def test_output_times_log_and_linear():
 def test_unknown_scene_lists_builtins():
     with pytest.raises(SceneError, match="gas-liquid"):
         scene.load("no-such-scene")
+
+
+def test_presets_overlay_numerics_and_set_wins():
+    """A preset overlays the scene's mesh/solver values; --set applies on top; physics never changes."""
+    for name in scene.available():
+        data = tomllib.loads(scene.available()[name].read_text())
+        default = scene.load(name)
+        for preset in data.get("presets", {}):
+            s = scene.load(name, [f"preset={preset}"])
+            assert s.preset == preset and s.parameters == default.parameters
+            for section, values in data["presets"][preset].items():
+                for key, value in values.items():
+                    assert getattr(s, section)[key] == value
+    fast = scene.load("cavity", ["preset=fast", "mesh.cells=640"])
+    assert fast.mesh["cells"] == 640 and fast.solver["rtol"] == scene.load("cavity", ["preset=fast"]).solver["rtol"]
+    assert scene.load("cavity", ["preset=default"]).mesh == scene.load("cavity").mesh
+
+
+@pytest.mark.parametrize("presets, match", [
+    ({"fast": {"parameters": {"D": 3.0}}}, "numerics only"),
+    ({"fast": {"mesh": {"cels": 10}}}, "presets.fast.mesh.cels"),
+    ({"default": {"mesh": {"cells": 10}}}, "presets.default"),
+    ({"fast": {"mesh": {"cells": 0}}}, "mesh.cells"),
+])
+def test_bad_presets_are_refused(presets, match):
+    d = base()
+    d["presets"] = presets
+    d["preset"] = "fast"
+    with pytest.raises(SceneError, match=match):
+        scene.apply_preset(d, d["preset"])
+        scene.validate(d)
+
+
+def test_unknown_preset_lists_the_scene_presets():
+    with pytest.raises(SceneError, match="default, fast"):
+        scene.load("cavity", ["preset=turbo"])
