@@ -23,6 +23,10 @@ from solver.scene import Scene, validate
 BOUND_RETRIES = 12
 
 
+#: consecutive accepted steps at solver.dt_min after which a run is declared stuck
+FLOOR_STEPS = 20
+
+
 class RunFailure(RuntimeError):
     """A run that cannot go on; the message says what, where and when."""
 
@@ -225,6 +229,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
 
     t_now, dt_now, last_ckpt, loop0 = [t], [dt], [None], [wall0]
     bound_retries, bound_rejections = [0], [base.get("bound_rejections", 0)]
+    at_floor = [0]
     bounds_min = dict(prev.get("bounds_min", {})) if restart else {}
     if restart is None:
         bounds_min.update(_locate_bad(problem, t, 0)[1])
@@ -315,6 +320,16 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
                                  f"the step from t = {t_now[0]:.6e} was not kept, checkpoint of the last good "
                                  f"state: {last_ckpt[0]}")
             bound_retries[0] = 0
+            # the adaptor accepts steps at solver.dt_min whatever their error: a run that keeps
+            # needing them is resolving a singularity it cannot pass (a crawl, not progress)
+            at_floor[0] = at_floor[0] + 1 if t - t_prev <= 1.5 * scene.solver["dt_min"] else 0
+            if at_floor[0] >= FLOOR_STEPS:
+                t_now[0], dt_now[0] = t, ts.getTimeStep()
+                do_checkpoint()
+                raise RunFailure(f"time step stuck at solver.dt_min = {scene.solver['dt_min']:g} for {FLOOR_STEPS} "
+                                 f"steps at t = {t:.6e} (step {ts.getStepNumber()}): the solution changes faster "
+                                 f"than any step resolves; state there: {_describe(_bounds(problem))}; "
+                                 f"checkpoint: {last_ckpt[0]}")
             ts.monitor(ts.getStepNumber(), t, x)   # PETSc monitors (-ts_monitor ...)
             for k, v in minima.items():
                 bounds_min[k] = min(bounds_min.get(k, np.inf), v)
