@@ -4,8 +4,8 @@ Defaults (all overridable from the scene's [solver.petsc] table or the PETSc
 command line, e.g. -ts_bdf_order 3 -snes_monitor):
   TS bdf (order 2) with the basic adaptor; the algebraic fields (potentials,
   damage) are kept out of the error norm with atol = -inf, rtol = 0;
-  SNES newtonls with full steps (no line search: a step that diverges or meets a NaN is
-  cut by TS instead; 35 % faster than backtracking on the cavity scene); KSP preonly + LU: PETSc's own with RCM
+  SNES newtonls with a backtracking line search and at most 10 iterations (a solve that needs
+  more is cut by TS instead: cavity scene 5.3 s against 7.1 s with 20); KSP preonly + LU: PETSc's own with RCM
   ordering on one rank (cavity scene, 1000 cells, t = 0.01: 8.3 s against 13.1 s with MUMPS,
   same steps), MUMPS on several.
 A step whose Newton solve fails (or meets a NaN) is rejected and retried with
@@ -22,7 +22,7 @@ DEFAULT_OPTIONS = {
     "ts_max_snes_failures": -1,
     "ts_max_reject": 25,           # consecutive rejections of one step (dt cut by 4^25 ~ 1e15) before failing
     "snes_type": "newtonls",
-    "snes_linesearch_type": "basic",   # full Newton steps: cavity scene 4.6 s against 7.1 s with bt
+    "snes_linesearch_type": "bt",  # full steps (basic) are 13 % faster but lose the stiff start of fine meshes
     "snes_rtol": 1e-9,
     "snes_atol": 1e-10,
     "snes_stol": 1e-14,
