@@ -111,6 +111,9 @@ class Problem:
         pc = snes.getKSP().getPC()
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
+        opts = PETSc.Options()
+        if not opts.hasName("algebraic_mat_mumps_icntl_14"):   # working space, as in solver.stepping
+            opts["algebraic_mat_mumps_icntl_14"] = 100
         snes.setFromOptions()
         self._keep = (Rf, Jf, F, A)
         return snes, self.create_vector()

@@ -164,13 +164,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
             interpolate_fields(problem, initial_values(scene, eta))
             problem.solve_algebraic()
         except (RuntimeError, PETSc.Error) as e:
-            reason = f"set-up of the initial state failed: {e}"
-            output.write_json(outdir / "summary.json", {
-                "scene": scene.name, "model": scene.model, "status": "failed", "reason": reason,
-                "t_final": scene.time["t0"], "steps": 0, "scene_resolved": scene.as_dict(),
-                "versions": output.versions(), "command": output.command_line(), "ranks": comm.size,
-                "last_checkpoint": None}, comm)
-            raise RunFailure(reason) from None
+            _setup_failed(scene, outdir, comm, f"set-up of the initial state failed: {e}")
         t, dt = scene.time["t0"], scene.solver["dt0"]
         base = {"steps": 0, "rejected": 0, "snes_failures": 0, "newton_iterations": 0,
                 "linear_iterations": 0}
@@ -236,7 +230,12 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
 
     x = problem.create_vector()
     problem.get_state(x)
-    ts = stepping.make_ts(problem, x, t, dt)
+    try:
+        ts = stepping.make_ts(problem, x, t, dt)
+    except PETSc.Error as e:
+        writer.close()
+        _setup_failed(scene, outdir, comm, f"PETSc rejected the solver settings ([solver.petsc] or the "
+                                           f"command line; run with -help for the accepted values): {e}")
     ts.setStepNumber(base["steps"])
 
     def do_checkpoint():
@@ -388,6 +387,16 @@ def _run(scene, outdir, restart, quiet, comm, wall0, interrupt) -> int:
                      f"{summary['wall_time']:.1f} s; output in {outdir}")
     ts.destroy()
     return code
+
+
+def _setup_failed(scene, outdir, comm, reason: str):
+    """A run that cannot start: a failed summary (no fields, no checkpoint), then RunFailure."""
+    output.write_json(outdir / "summary.json", {
+        "scene": scene.name, "model": scene.model, "status": "failed", "reason": reason,
+        "t_final": scene.time["t0"], "steps": 0, "scene_resolved": scene.as_dict(),
+        "versions": output.versions(), "command": output.command_line(), "ranks": comm.size,
+        "last_checkpoint": None}, comm)
+    raise RunFailure(reason)
 
 
 def _totals(base: dict, c: dict) -> dict:

@@ -77,13 +77,15 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
                "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
+               "linear": (str, "direct", None),
                "petsc": (dict, {}, None)},
     "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),
                    "keep": (int, 2, _gt(0))},
     "metrics": {"threshold": (float, 0.5, _open(0, 1))},
 }
 _CHOICES = {("initial", "spectrum"): ("white", "modes"), ("time", "spacing"): ("log", "linear"),
-            ("solver", "ts_type"): ("bdf", "beuler", "cn", "arkimex", "rosw")}
+            ("solver", "ts_type"): ("bdf", "beuler", "cn", "arkimex", "rosw"),
+            ("solver", "linear"): ("direct", "fieldsplit")}
 
 
 @dataclass
@@ -379,6 +381,9 @@ def from_resolved(data: dict) -> dict:
 
 def _check_cross(s: dict, model) -> None:
     mesh, time, init, p = s["mesh"], s["time"], s["initial"], s["parameters"]
+    if s["solver"]["linear"] == "fieldsplit" and not model.splits:
+        raise SceneError(f"solver.linear = 'fieldsplit': model '{model.name}' has no block split "
+                         "(the three-phase and liquid-solid models have transport | damage)")
     dom = mesh["domain"]
     if len(dom) != 2 or not all(isinstance(x, (int, float)) for x in dom) or not dom[1] > dom[0]:
         raise SceneError(f"mesh.domain = {dom!r}: must be [x0, x1] with x1 > x0")

@@ -30,6 +30,25 @@ DEFAULT_OPTIONS = {
     "ksp_type": "preonly",
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
+    # MUMPS' working space: +100 % over its estimate (default +20 %). The Jacobian is indefinite
+    # and MUMPS delays pivots; on 2 ranks, 1e5 cells, every factorisation of the first step
+    # failed with the default (DIVERGED_LINEAR_SOLVE, the run could not start)
+    "mat_mumps_icntl_14": 100,
+}
+
+#: solver.linear = "fieldsplit": GMRES preconditioned by PCFIELDSPLIT over the model's blocks
+#: (multiplicative: transport = volume fractions and potentials by LU, then damage by Jacobi)
+FIELDSPLIT_OPTIONS = {
+    "ksp_type": "gmres",
+    "ksp_rtol": 1e-11,
+    "ksp_atol": 1e-14,
+    "ksp_max_it": 200,
+    "pc_type": "fieldsplit",
+    "pc_fieldsplit_type": "multiplicative",
+    "fieldsplit_transport_ksp_type": "preonly",
+    "fieldsplit_transport_pc_type": "lu",
+    "fieldsplit_damage_ksp_type": "preonly",
+    "fieldsplit_damage_pc_type": "jacobi",
 }
 
 PREFIX = ""
@@ -63,6 +82,13 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         options["ts_adapt_dt_max"] = s["dt_max"]
     if s["ts_type"] == "bdf":
         options["ts_bdf_order"] = s["order"]
+    if s["linear"] == "fieldsplit":
+        options.update(FIELDSPLIT_OPTIONS)
+        if comm.size == 1:
+            options["fieldsplit_transport_pc_factor_mat_solver_type"] = "petsc"
+        else:
+            options["fieldsplit_transport_pc_factor_mat_solver_type"] = "mumps"
+            options["fieldsplit_transport_mat_mumps_icntl_14"] = 100
     options.update(s["petsc"])
     db = PETSc.Options()
     chosen = db.getString(PREFIX + "pc_type") if db.hasName(PREFIX + "pc_type") and \
@@ -73,6 +99,8 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     if chosen != "lu":   # the direct-solver defaults would be unused (and reported) otherwise
         options.pop("pc_factor_mat_solver_type", None)
         options.pop("pc_factor_mat_ordering_type", None)
+    if options.get("pc_factor_mat_solver_type") != "mumps" and s["linear"] == "direct":
+        options.pop("mat_mumps_icntl_14", None)
     _set_options(options, PREFIX)
 
     ts = PETSc.TS().create(comm)

@@ -59,3 +59,26 @@ def test_sigterm_checkpoints_and_restarts(tmp_path):
     s = summary(out)
     assert s["status"] == "completed" and math.isclose(s["t_final"], 0.2, rel_tol=1e-12)
     assert abs(s["conserved"]["relative_drift"]["gas"]) < 1e-10
+
+
+def test_max_steps_stops_with_a_checkpoint_and_continues(tmp_path):
+    """solver.max_steps ends a run early with status 'stopped' (exit 0) and a checkpoint of
+    that state; a restart with a larger limit finishes the run."""
+    out = tmp_path / "stop"
+    run_cli("run", "gas-liquid", *SMALL, "--set", "solver.max_steps=15", "--quiet", "--output", str(out))
+    s = summary(out)
+    assert s["status"] == "stopped" and "max_steps" in s["reason"] and s["steps"] == 15
+    assert s["t_final"] < 0.01
+    assert checkpoint.read_meta(checkpoint.locate(out))["t"] == s["t_final"]
+    run_cli("run", "--restart", str(out), "--set", "solver.max_steps=100000", "--quiet")
+    s = summary(out)
+    assert s["status"] == "completed" and math.isclose(s["t_final"], 0.01)
+
+
+def test_bad_petsc_option_fails_cleanly(tmp_path):
+    out = tmp_path / "badopt"
+    p = run_cli("run", "gas-liquid", *SMALL, "--set", "solver.petsc.ksp_converged_reason=true", "--quiet",
+                "--output", str(out), check=False)
+    assert p.returncode == 1 and "Traceback" not in p.stderr
+    s = summary(out)
+    assert s["status"] == "failed" and "PETSc rejected the solver settings" in s["reason"]

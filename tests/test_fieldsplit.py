@@ -6,10 +6,7 @@ from solver import fields
 
 pytestmark = serial_only
 
-FS = ["--", "-ksp_type", "gmres", "-ksp_rtol", "1e-12", "-pc_type", "fieldsplit",
-      "-pc_fieldsplit_type", "multiplicative",
-      "-fieldsplit_transport_ksp_type", "preonly", "-fieldsplit_transport_pc_type", "lu",
-      "-fieldsplit_damage_ksp_type", "preonly", "-fieldsplit_damage_pc_type", "jacobi"]
+FS = ["--set", "solver.linear='fieldsplit'"]
 ARGS = ["run", "cavity", "--set", "time.t_end=0.002", "--set", "mesh.cells=500", "--set", "initial.grid=500",
         "--quiet"]
 
@@ -18,7 +15,7 @@ def test_fieldsplit_equals_direct(tmp_path):
     run_cli(*ARGS, "--output", str(tmp_path / "lu"))
     for ranks in (1, 2):
         out = tmp_path / f"fs{ranks}"
-        run_cli(*ARGS, "--output", str(out), *FS, ranks=ranks)
+        run_cli(*ARGS, *FS, "--output", str(out), ranks=ranks)
         s = summary(out)
         assert s["status"] == "completed"
         assert s["linear_iterations"] > s["newton_iterations"]        # the Krylov solver did work
@@ -26,3 +23,8 @@ def test_fieldsplit_equals_direct(tmp_path):
             _, _, a = fields.read(tmp_path / "lu", name)
             _, _, b = fields.read(out, name)
             assert np.abs(a - b).max() < 1e-6, (ranks, name, np.abs(a - b).max())
+
+
+def test_fieldsplit_needs_a_block_split():
+    p = run_cli("run", "gas-liquid", *FS, "--quiet", check=False)
+    assert p.returncode == 2 and "solver.linear" in p.stderr and "no block split" in p.stderr
