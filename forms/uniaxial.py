@@ -114,6 +114,7 @@ class Model:
     periodic_only: bool = False
     potentials: Sequence[str] = ("derived",)   # variants of the potentials this model offers
     splits: Mapping[str, Sequence[str]] | None = None   # block structure for PCFIELDSPLIT
+    bounds: Mapping[str, tuple] = field(default_factory=dict)   # admissible range of a field, e.g. d in [0, 1]
 
     def forms(self, u, u_t, v, p, terms=None, potentials="derived") -> Forms:
         if potentials not in self.potentials:
@@ -210,7 +211,7 @@ THREE_PHASE = Model(
     name="three-phase", fields=("phi_g", "phi", "nu_g", "nu_l", "d"), algebraic=("nu_g", "nu_l", "d"),
     terms=("mix", "elastic", "damage", "interface"), parameters=THREE_PHASE_PARAMETERS,
     build=_three_phase, periodic_only=True, potentials=("derived", "as-printed"),
-    splits={"transport": ("phi_g", "phi", "nu_g", "nu_l"), "damage": ("d",)})
+    splits={"transport": ("phi_g", "phi", "nu_g", "nu_l"), "damage": ("d",)}, bounds={"d": (0.0, 1.0)})
 
 
 # --- liquid-solid (no gas): section "Liquid-Solid System", Eq. LSCase -----------------
@@ -244,6 +245,6 @@ LIQUID_SOLID = Model(
     name="liquid-solid", fields=("phi", "nu_l", "d"), algebraic=("nu_l", "d"),
     terms=("elastic", "damage", "interface"),
     parameters=("phi0", "Theta", "D", "varsigma", "Gamma2", "kappa_c", "Lambda_d", "Q0"),
-    build=_liquid_solid, splits={"transport": ("phi", "nu_l"), "damage": ("d",)})
+    build=_liquid_solid, splits={"transport": ("phi", "nu_l"), "damage": ("d",)}, bounds={"d": (0.0, 1.0)})
 
 MODELS = {m.name: m for m in (GAS_LIQUID, THREE_PHASE, LIQUID_SOLID)}

@@ -77,7 +77,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
                "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
-               "linear": (str, "direct", None),
+               "linear": (str, "direct", None), "project_bounds": (bool, True, None),
                "petsc": (dict, {}, None)},
     "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),
                    "keep": (int, 2, _gt(0))},

@@ -132,8 +132,26 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     ts.setTolerances(rtol=rtol, atol=atol)
     ts.setFromOptions()
     set_fieldsplits(problem, ts.getSNES().getKSP().getPC())
+    if problem.model.bounds and s["project_bounds"]:
+        ts.getSNES().setLineSearchPreCheck(projected_step(problem))
     ts.setSolution(x)
     return ts
+
+
+def projected_step(problem):
+    """Newton pre-check: shorten the step of each bounded field (the model's bounds, e.g. the
+    damage in [0, 1]) so that the full step lands inside its range, node by node (a projected
+    Newton step; the converged solution is unchanged). Without it Newton iterates of d wander
+    to -13 or +30 where the damage switches on, and the solve fails."""
+    n = problem.n_owned()
+    ranges = [(np.asarray(problem.field_dofs(f))[problem.field_dofs(f) < n], lo, hi)
+              for f, (lo, hi) in problem.model.bounds.items()]
+
+    def precheck(x, y):
+        xa, ya = x.getArray(readonly=True), y.getArray()
+        for dofs, lo, hi in ranges:
+            ya[dofs] = xa[dofs] - np.clip(xa[dofs] - ya[dofs], lo, hi)
+    return precheck
 
 
 def set_fieldsplits(problem, pc) -> None:
