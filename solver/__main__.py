@@ -142,56 +142,50 @@ def main(argv=None) -> int:
             return 2
         return 0
 
+    def checked_then(check, action):
+        """Validate the input (check raises SceneError: one line, exit 2) before PETSc starts and
+        before anything is written; then start PETSc with the options after '--' and run action."""
+        try:
+            check()
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        import petsc4py
+        petsc4py.init([sys.argv[0]] + petsc_args)
+        return action()
+
     if args.command == "bench" and args.bench == "extremes":
         from solver import extremes
-        try:
+
+        def check_extremes():
             if args.scene:
                 raise scenes.SceneError("bench extremes takes no scene (its cases name theirs); select cases "
                                         "with --case or --tier")
             extremes.load_cases(args.tier, args.case, args.set)
-        except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        import petsc4py
-        petsc4py.init([sys.argv[0]] + petsc_args)
-        return extremes.bench(args.tier, args.case, args.set, args.output, args.ranks_per_run, args.quiet)
+        return checked_then(check_extremes, lambda: extremes.bench(
+            args.tier, args.case, args.set, args.output, args.ranks_per_run, args.quiet))
 
     if args.command == "bench":
         args.scene = args.scene or "cavity"
-        try:
+
+        def check_accuracy():
             sc = scenes.load(args.scene, args.set)
             if sc.model not in ("three-phase", "gas-liquid"):
                 raise scenes.SceneError(f"bench accuracy: scene '{sc.name}' has model '{sc.model}'; it "
                                         "compares three-phase (cavity) or gas-liquid scenes")
-        except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        import petsc4py
-        petsc4py.init([sys.argv[0]] + petsc_args)
-        from solver import bench
-        return bench.accuracy(args.scene, args.times, args.set, args.output, args.ranks_per_run, args.quiet)
 
-    if args.command == "study":
-        from solver import studies
-        try:
-            scenes.load("cavity", args.set)
-        except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        import petsc4py
-        petsc4py.init([sys.argv[0]] + petsc_args)
-        return studies.cavity_size(args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet)
+        def accuracy():
+            from solver import bench
+            return bench.accuracy(args.scene, args.times, args.set, args.output, args.ranks_per_run, args.quiet)
+        return checked_then(check_accuracy, accuracy)
 
-    if args.command == "sweep":
+    if args.command in ("study", "sweep"):
         from solver import studies
-        try:
-            studies.load_sweep(args.sweep, args.set)
-        except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        import petsc4py
-        petsc4py.init([sys.argv[0]] + petsc_args)
-        return studies.sweep(args.sweep, args.set, args.output, args.ranks_per_run, args.quiet)
+        if args.command == "study":
+            return checked_then(lambda: scenes.load("cavity", args.set), lambda: studies.cavity_size(
+                args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet))
+        return checked_then(lambda: studies.load_sweep(args.sweep, args.set), lambda: studies.sweep(
+            args.sweep, args.set, args.output, args.ranks_per_run, args.quiet))
 
     if args.command == "plot":
         from solver import plot
