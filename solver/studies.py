@@ -1,16 +1,20 @@
 """Sets of runs: parameter sweeps (and ensembles), distributed over MPI sub-communicators.
 
 Each member is an ordinary run in its own output directory; COMM_WORLD is split into groups
-of `ranks_per_run` ranks that take members round-robin, so on 2 ranks two serial members run
-at once (for these 1D problems one rank per run gives the most runs per second). A member
+of `ranks_per_run` ranks that take members first come, first served (a long member does not
+hold up the others), so on 2 ranks two serial members run at once (for these 1D problems one
+rank per run gives the most runs per second). A member
 whose summary.json says "completed" is not run again: an interrupted sweep resumes.
 """
 from __future__ import annotations
 
 import csv
 import json
+import os
+import shutil
 import time
 import tomllib
+import uuid
 from pathlib import Path
 
 from mpi4py import MPI
@@ -62,8 +66,14 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
     sub = comm.Split(color, comm.rank)
     rows = []
     t0 = time.perf_counter()
+    # members are handed out first come, first served: a group claims the next unclaimed member
+    # by creating its claim file (O_EXCL) in a directory private to this invocation
+    claims = Path(outdir) / f".claims-{comm.bcast(uuid.uuid4().hex if comm.rank == 0 else None, root=0)}"
+    if comm.rank == 0:
+        claims.mkdir(parents=True)
+    comm.barrier()
     for i, (name, sc) in enumerate(members):
-        if i % groups != color:
+        if groups > 1 and not sub.bcast(_claim(claims / str(i)) if sub.rank == 0 else None, root=0):
             continue
         out = Path(outdir) / name
         done = out / "summary.json"
@@ -85,8 +95,18 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
                 print(f"[{time.perf_counter() - t0:7.1f} s] {name}: {status}", flush=True)
     sub.Free()
     gathered = comm.allgather(rows)
+    if comm.rank == 0:
+        shutil.rmtree(claims, ignore_errors=True)
     order = {name: k for k, (name, _) in enumerate(members)}
     return sorted((r for part in gathered for r in part), key=lambda r: order[r["member"]])
+
+
+def _claim(path: Path) -> bool:
+    try:
+        os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        return True
+    except FileExistsError:
+        return False
 
 
 def write_table(rows, path: Path, columns) -> None:
