@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-from mpi4py import MPI
 
 from analysis import sharp_interface as si
 

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import fcntl
-import math
 import os
 import shutil
 import signal
@@ -16,7 +15,7 @@ from petsc4py import PETSc
 from solver import checkpoint, metrics, output, stepping
 from solver.initial import initial_values, interpolate_fields, perturbation
 from solver.problem import build
-from solver.scene import Scene, validate
+from solver.scene import Scene
 
 
 #: consecutive retries (each with a quarter of the step) of a step that leaves the bounds
