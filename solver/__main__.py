@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     if getattr(args, "preset", None):
         args.set = [f"preset={args.preset}", *args.set]
 
-    from solver import scene as scenes
+    from engine import scene as scenes
     if args.command == "scenes":
         for name, path in scenes.available().items():
             try:
@@ -213,7 +213,7 @@ def main(argv=None) -> int:
     # validate everything before importing PETSc or creating any output
     try:
         if args.restart:
-            from solver import checkpoint
+            from engine import checkpoint
             ckpt = checkpoint.locate(args.restart)
             data = scenes.from_resolved(checkpoint.read_meta(ckpt)["scene"])
             for key, value in scenes.parse_set(args.set):

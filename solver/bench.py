@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from solver import fields, scene as scenes
+from engine import fields, scene as scenes
 from solver.studies import run_members
 
 REFERENCE = ["mesh.cells=4000", "solver.rtol=1e-7", "solver.atol=1e-7"]

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from solver import scene as scenes
+from engine import scene as scenes
 
 CASES_FILE = scenes.RUN_DIR / "suites" / "extremes.toml"
 TIERS = ("quick", "long")
@@ -50,7 +50,7 @@ def load_cases(tier: str = "all", names: list[str] | None = None, overrides=(), 
 
 def _outputs_finite(outdir: Path) -> tuple[bool, str]:
     import h5py
-    from solver import fields
+    from engine import fields
     files = fields.segments(outdir)
     if not files:
         return False, "no field output"
@@ -65,7 +65,7 @@ def _outputs_finite(outdir: Path) -> tuple[bool, str]:
 
 def _checkpoint_time(path) -> float | None:
     """Time of the checkpoint at path if it is complete and readable, else None."""
-    from solver import checkpoint
+    from engine import checkpoint
     try:
         ck = checkpoint.locate(path)
         meta = checkpoint.read_meta(ck)

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from solver import fields  # noqa: E402
+from engine import fields  # noqa: E402
 
 def _save(fig, png: Path) -> Path:
     fig.tight_layout()

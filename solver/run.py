@@ -12,10 +12,10 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from solver import checkpoint, metrics, output, stepping
-from solver.initial import initial_values, interpolate_fields, perturbation
-from solver.problem import build
-from solver.scene import Scene
+from engine import checkpoint, metrics, output, stepping
+from engine.initial import initial_values, interpolate_fields, perturbation
+from engine.problem import build
+from engine.scene import Scene
 
 
 #: consecutive retries (each with a quarter of the step) of a step that leaves the bounds

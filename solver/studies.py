@@ -19,7 +19,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from solver import scene as scenes
+from engine import scene as scenes
 
 SWEEP_DIR = scenes.RUN_DIR / "sweeps"
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from conftest import run_cli, serial_only, summary
-from solver import fields
+from engine import fields
 
 pytestmark = serial_only
 SHORT = ["--set", "time.t_end=0.01", "--quiet"]

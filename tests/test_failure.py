@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 
 from conftest import ROOT, SMALL, children as _children, run_cli, serial_only, solver_cmd, summary
-from solver import checkpoint
+from engine import checkpoint
 
 pytestmark = serial_only
 

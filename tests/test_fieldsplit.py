@@ -2,7 +2,7 @@
 import numpy as np
 
 from conftest import run_cli, serial_only, summary
-from solver import fields
+from engine import fields
 
 pytestmark = serial_only
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import SMALL, run_cli, serial_only, summary
-from solver import fields
+from engine import fields
 
 
 @pytest.fixture(scope="module")

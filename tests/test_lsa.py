@@ -7,9 +7,9 @@ import scipy.linalg
 from mpi4py import MPI
 
 from analysis import lsa
-from solver import scene, stepping
-from solver.initial import interpolate_fields
-from solver.problem import build
+from engine import scene, stepping
+from engine.initial import interpolate_fields
+from engine.problem import build
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="dense serial eigenvalue problem")
 

@@ -13,9 +13,9 @@ from mpi4py import MPI
 import dolfinx
 from forms import energy
 from forms.uniaxial import MODELS, uniaxial_state
-from solver import scene, stepping
-from solver.initial import interpolate_fields
-from solver.problem import build
+from engine import scene, stepping
+from engine.initial import interpolate_fields
+from engine.problem import build
 
 SET = ["Gamma1=1e-3", "Gamma2=1e-3", "Gamma3=5e-4", "kappa_c=1e-2", "Lambda_d=1e-3", "Mr=5",
        "solver.rtol=1e-9", "solver.atol=1e-9", "time.t_end=0.02", "initial.amplitude=0.0"]

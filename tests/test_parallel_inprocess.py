@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from solver import scene
+from engine import scene
 from solver.run import run
 
 SMALL = ["mesh.cells=128", "initial.grid=128", "Gamma1=1e-3", "time.t_end=2e-3", "time.outputs=4"]
@@ -33,7 +33,7 @@ def test_run_in_process_conserves_gas_and_writes_outputs():
 
 def test_partition_independent_initial_condition():
     """The seeded perturbation does not depend on the number of ranks or the mesh."""
-    from solver.initial import perturbation
+    from engine.initial import perturbation
     sc = scene.load("gas-liquid", SMALL)
     eta = perturbation(sc.initial, sc.mesh["domain"], MPI.COMM_WORLD, True)
     x = np.linspace(0, 1, 7)

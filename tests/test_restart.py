@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, children as _children, run_cli, serial_only, solver_cmd, summary
-from solver import checkpoint, fields
+from engine import checkpoint, fields
 
 pytestmark = serial_only
 

@@ -3,8 +3,8 @@ import tomllib
 
 import pytest
 
-from solver import scene
-from solver.scene import SceneError
+from engine import scene
+from engine.scene import SceneError
 
 
 def test_builtin_scenes_are_valid():

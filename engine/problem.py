@@ -21,7 +21,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from forms.uniaxial import MODELS, Forms, Model
-from solver.scene import Scene
+from engine.scene import Scene
 
 
 @dataclass
@@ -112,7 +112,7 @@ class Problem:
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         opts = PETSc.Options()
-        if not opts.hasName("algebraic_mat_mumps_icntl_14"):   # working space, as in solver.stepping
+        if not opts.hasName("algebraic_mat_mumps_icntl_14"):   # working space, as in engine.stepping
             opts["algebraic_mat_mumps_icntl_14"] = 100
         snes.setFromOptions()
         self._keep = (Rf, Jf, F, A)
