@@ -9,8 +9,8 @@ first order. For a mode exp(s t + i k x) of (phi_g, phi_l) the model linearises 
 with everything derived from the solver's own forms by ufl.diff at the base state:
   H = Hessian of the homogeneous energy f = psi/J in (phi_g, phi_l),
   G = Hessian of f in the gradients (the interface energy),
-  B = d mu'/d nu'  (mechanical equilibrium, forms.uniaxial.flux_potentials),
-  dJ/dmu' = -C W, W = diag(Mr phi_g, phi_l)  (fluxes, forms.uniaxial.relative_fluxes),
+  B = d mu'/d nu'  (mechanical equilibrium, forms.gradient_flow.flux_potentials),
+  dJ/dmu' = -C W, W = diag(Mr phi_g, phi_l)  (fluxes, forms.gradient_flow.relative_fluxes),
   E = d c/d phi of the printed-Pi_l correction c (zero for the derived model).
 For the derived model C W B = B^T W B is symmetric positive definite, so s is real and the
 state is unstable exactly when H is not positive definite; the band is then [0, k_c).
@@ -28,8 +28,8 @@ import ufl
 
 from analysis.pointwise import Batch
 from forms import energy
-from forms.uniaxial import (flux_potentials, printed_Pi_l_correction, relative_fluxes,
-                            uniaxial_state)
+from forms.gradient_flow import flux_potentials, printed_Pi_l_correction, relative_fluxes
+from forms.uniaxial import uniaxial_state
 
 #: parameters that may vary across a batch of base states (phase plane)
 VARYING = ("S0", "D", "chi_gs")

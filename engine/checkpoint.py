@@ -10,28 +10,20 @@ checkpoint intact and readable.
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 from pathlib import Path
 
 import adios4dolfinx
 import dolfinx
+
+from engine import records
 from adios4dolfinx.adios2_helpers import adios2 as _adios2
 
 Mode = _adios2.Mode
 from mpi4py import MPI
 
 ENGINE = "BP4"
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def write(problem, outdir: Path, meta: dict, keep: int = 2) -> Path:
@@ -52,10 +44,10 @@ def write(problem, outdir: Path, meta: dict, keep: int = 2) -> Path:
         adios4dolfinx.write_function(bp, f, engine=ENGINE, mode=Mode.Append, time=0.0, name=field)
     comm.barrier()
     if comm.rank == 0:
-        _atomic_write_text(tmp / "meta.json", json.dumps(meta, indent=1))
+        records.write_meta(tmp, meta)
         shutil.rmtree(final, ignore_errors=True)
         os.replace(tmp, final)
-        _atomic_write_text(root / "latest", name + "\n")
+        records.atomic_write_text(root / "latest", name + "\n")
         done = sorted(p for p in root.glob("step-*") if p.is_dir() and not p.name.endswith(".tmp"))
         for old in done[:-keep]:
             shutil.rmtree(old, ignore_errors=True)
@@ -67,19 +59,15 @@ def locate(path: str | Path) -> Path:
     """Accept a checkpoint directory, a checkpoints/ directory or a run's output directory."""
     p = Path(path)
     for cand in (p, p / "checkpoints"):
-        if (cand / "meta.json").is_file() and (cand / "state.bp").exists():
+        if records.has_meta(cand) and (cand / "state.bp").exists():
             return cand
         latest = cand / "latest"
         if latest.is_file():
             c = cand / latest.read_text().strip()
-            if (c / "meta.json").is_file():
+            if records.has_meta(c):
                 return c
     raise FileNotFoundError(f"no checkpoint found at {p} (expected a directory with meta.json and "
                             "state.bp, a checkpoints/ directory or a run's output directory)")
-
-
-def read_meta(path: Path) -> dict:
-    return json.loads((Path(path) / "meta.json").read_text())
 
 
 def read_mesh(path: Path, comm=MPI.COMM_WORLD) -> dolfinx.mesh.Mesh:

@@ -1,4 +1,4 @@
-"""Read what a run wrote (fields*.h5 next to fields*.xdmf) back as sorted 1D profiles.
+"""Read what a run wrote (fields*.h5 next to fields*.xdmf) back, nodes sorted by position.
 
 Serial (h5py), for plotting, tests and post-processing on one process.
 """
@@ -10,6 +10,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from engine import records
+
 
 def _time_of(key: str) -> float:
     return float(key.replace("_", "."))
@@ -18,31 +20,48 @@ def _time_of(key: str) -> float:
 def segments(outdir) -> list[Path]:
     """The h5 files of a run in order (the first run, then each restart segment)."""
     outdir = Path(outdir)
-    s = outdir / "summary.json"
-    names = json.loads(s.read_text()).get("fields_files", ["fields.xdmf"]) if s.is_file() else ["fields.xdmf"]
+    names = records.fields_files(outdir)
     return [outdir / Path(n).with_suffix(".h5").name for n in names if (outdir / Path(n).with_suffix(".h5")).is_file()]
 
 
-def read(outdir, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(times, x, values[time, x]) of field `name`, sorted by x; a later segment
-    replaces the output times it shares with an earlier one."""
+def _order(x: np.ndarray) -> np.ndarray:
+    """Nodes sorted by x (then y, z): the same order whatever the partition that wrote them."""
+    r = np.round(x, 12)
+    return np.lexsort(tuple(r[:, a] for a in reversed(range(x.shape[1]))))
+
+
+def read(outdir, name: str, with_cells: bool = False):
+    """(times, x, values[time, node]) of field `name`, nodes sorted by x (then y, z); x is (n,)
+    in 1D and (n, gdim) otherwise; with_cells also returns the cells as sorted-node indices.
+    A later segment replaces the output times it shares with an earlier one."""
     by_time = {}
-    x_sorted = None
+    x_sorted = cells = None
     for h5 in segments(outdir):
         with h5py.File(h5, "r") as f:
-            x = f["Mesh/mesh/geometry"][:, 0]
-            order = np.argsort(x, kind="stable")
+            if "Function" not in f or f"Function/{name}" not in f:
+                continue    # a segment that wrote no output time holds the mesh only
+            x = f["Mesh/mesh/geometry"][...]
+            gdim = 1 if np.allclose(x[:, 1:], 0) else (2 if np.allclose(x[:, 2:], 0) else 3)
+            x = x[:, :gdim]
+            order = _order(x)
             x_sorted = x[order]
-            if f"Function/{name}" not in f:
-                raise KeyError(f"{h5} has no field {name!r}; it has {sorted(f['Function'])}")
+            if with_cells:
+                inverse = np.empty_like(order)
+                inverse[order] = np.arange(order.size)
+                cells = inverse[f["Mesh/mesh/topology"][...]]
             for key, ds in f[f"Function/{name}"].items():
                 by_time[_time_of(key)] = ds[:, 0][order]
     if x_sorted is None:
-        raise FileNotFoundError(f"no fields*.h5 in {outdir}")
+        raise FileNotFoundError(f"no field {name!r} in the fields*.h5 of {outdir}")
     times = np.array(sorted(by_time))
-    return times, x_sorted, np.array([by_time[t] for t in times])
+    x_out = x_sorted[:, 0] if x_sorted.shape[1] == 1 else x_sorted
+    out = (times, x_out, np.array([by_time[t] for t in times]))
+    return out + (cells,) if with_cells else out
 
 
 def names(outdir) -> list[str]:
-    with h5py.File(segments(outdir)[0], "r") as f:
-        return sorted(f["Function"])
+    for h5 in segments(outdir):
+        with h5py.File(h5, "r") as f:
+            if "Function" in f:
+                return sorted(f["Function"])
+    return []

@@ -1,14 +1,7 @@
-"""What a run writes: fields.xdmf, summary.json, the progress line.
-
-summary.json is rewritten (atomically) at every output time, so that it always
-describes the run so far; its status is "running", "completed", "failed" or
-"interrupted".
-"""
+"""What a run writes besides its records (engine.records): fields.xdmf, the progress line."""
 from __future__ import annotations
 
-import json
 import math
-import os
 import platform
 import sys
 import time
@@ -57,33 +50,6 @@ class FieldWriter:
 
     def close(self):
         pass
-
-
-def write_json(path: Path, data: dict, comm) -> None:
-    """Rank 0 writes data to path atomically (temporary file, then rename)."""
-    if comm.rank != 0:
-        return
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(_clean(data), f, indent=1)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _clean(obj):
-    """JSON without NaN: non-finite numbers become strings, numpy scalars become Python."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 class Progress:

@@ -1,9 +1,9 @@
 """The discrete problem: mesh, mixed space of the scene's unknowns, periodic
 constraints, compiled forms and the assembly callbacks PETSc calls.
 
-Periodicity uses dolfinx_mpc: each sub-space of the mixed space is constrained
-(the whole mixed space cannot be located geometrically); a non-periodic scene
-gets an empty constraint so there is one assembly path. Slave rows carry a zero
+Periodicity uses dolfinx_mpc (engine.mesh.periodic_relation): each sub-space of the mixed
+space is constrained (the whole mixed space cannot be located geometrically); a non-periodic
+scene gets an empty constraint so there is one assembly path. Slave rows carry a zero
 residual and a unit diagonal; the slave values are restored by back-substitution
 before every assembly and before any output.
 """
@@ -20,8 +20,9 @@ import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from forms.uniaxial import MODELS, Forms, Model
+from engine import mesh as meshes
 from engine.scene import Scene
+from forms.models import MODELS, Forms, Model
 
 
 @dataclass
@@ -186,11 +187,6 @@ class Problem:
         return {k: fn for k, (fn, _) in self.outputs.items()}
 
 
-def make_mesh(scene: Scene, comm) -> dolfinx.mesh.Mesh:
-    x0, x1 = scene.mesh["domain"]
-    return dolfinx.mesh.create_interval(comm, scene.mesh["cells"], [x0, x1])
-
-
 def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = None,
           source=None) -> Problem:
     """Everything that is created once: spaces, constraints, compiled forms.
@@ -199,27 +195,20 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     the residual, called as source(v, constants, time) with time the Constant the TS callbacks
     keep at the current time."""
     model = MODELS[scene.model]
-    mesh = make_mesh(scene, comm) if mesh is None else mesh
+    mesh = meshes.create(scene.mesh, comm) if mesh is None else mesh
+    if mesh.topology.dim not in model.dims:
+        raise ValueError(f"model '{model.name}' is set in {' or '.join(f'{d}D' for d in model.dims)}, "
+                         f"not on a {mesh.topology.dim}D mesh")
     degree = scene.mesh["degree"]
     # nodes at the Gauss-Lobatto points (equispaced for degree <= 2), where forms.uniaxial.lumped integrates
     el = basix.ufl.element("Lagrange", mesh.basix_cell(), degree, basix.LagrangeVariant.gll_warped)
     W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([el] * len(model.fields)))
 
     mpc = dolfinx_mpc.MultiPointConstraint(W)
-    if scene.mesh["periodic"]:
-        x0, x1 = scene.mesh["domain"]
-        length = x1 - x0
-
-        def slave(x):
-            return np.isclose(x[0], x1, atol=1e-10 * length)
-
-        def to_master(x):
-            out = x.copy()
-            out[0] = x[0] - length
-            return out
-
+    relation = meshes.periodic_relation(mesh, meshes.periodic(scene.mesh))
+    if relation is not None:
         for i in range(len(model.fields)):
-            mpc.create_periodic_constraint_geometrical(W.sub(i), slave, to_master, [])
+            mpc.create_periodic_constraint_geometrical(W.sub(i), *relation, [])
     mpc.finalize()
     V = mpc.function_space
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from forms.uniaxial import MODELS
+from engine import mesh as meshes
+from forms.models import MODELS
 
 RUN_DIR = Path(__file__).resolve().parent.parent / "run"
 DEFAULT_SCENE = "cavity"
@@ -57,6 +58,12 @@ PARAMETERS = {
     "kappa_c": (_gt(0), "cohesion kappa_c"),
     "Lambda_d": (_ge(0), "damage length Lambda_d = l_d^2/L^2"),
     "Q0": (_ANY, "imposed mixture flux Q_0"),
+    # PFHub benchmark 1 (cahn-hilliard model), the benchmark's own names
+    "rho_s": (_gt(0), "height of the double well rho_s"),
+    "c_alpha": (_ANY, "composition of the alpha phase c_alpha"),
+    "c_beta": (_ANY, "composition of the beta phase c_beta"),
+    "kappa": (_gt(0), "gradient energy coefficient kappa"),
+    "M": (_gt(0), "mobility M"),
 }
 
 #: section -> key -> (type, default (None = required), check or None)
@@ -64,11 +71,13 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "": {"name": (str, None, None), "description": (str, "", None), "model": (str, None, None),
          "energy_terms": (list, [], None), "potentials": (str, "derived", None),
          "preset": (str, "default", None), "presets": (dict, {}, None)},
-    "mesh": {"cells": (int, 1000, _gt(0)), "domain": (list, [0.0, 1.0], None),
-             "degree": (int, 1, _open(0, 4)), "periodic": (bool, True, None)},
-    "initial": {"phi_g": (float, 0.0, None), "amplitude": (float, 0.01, _ge(0)),
+    "mesh": {"cells": ((int, list), 1000, None), "domain": (list, [0.0, 1.0], None),
+             "degree": (int, 1, _open(0, 4)), "periodic": ((bool, list), True, None),
+             "cell_type": (str, "auto", None), "file": (str, "", None)},
+    "initial": {"phi_g": (float, 0.0, None), "c": (float, 0.5, None), "amplitude": (float, 0.01, _ge(0)),
                 "spectrum": (str, "white", None), "grid": (int, 1000, _gt(1)),
-                "modes": (int, 50, _gt(0)), "seed": (int, 1, _ge(0))},
+                "modes": (int, 50, _gt(0)), "seed": (int, 1, _ge(0)),
+                "wave": (list, [1], None), "phase": (float, 0.0, None), "axes": (list, [], None)},
     "time": {"t0": (float, 0.0, _ge(0)), "t_end": (float, None, None),
              "outputs": (int, 20, _gt(0)), "spacing": (str, "log", None),
              "first_output": (float, 1e-5, _gt(0)), "output_times": (list, [], None),
@@ -83,7 +92,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                    "keep": (int, 2, _gt(0))},
     "metrics": {"threshold": (float, 0.5, _open(0, 1))},
 }
-_CHOICES = {("initial", "spectrum"): ("white", "modes"), ("time", "spacing"): ("log", "linear"),
+_CHOICES = {("initial", "spectrum"): ("white", "modes", "mode", "pfhub1"),
+            ("mesh", "cell_type"): ("auto", "interval", "triangle", "quadrilateral", "tetrahedron", "hexahedron"), ("time", "spacing"): ("log", "linear"),
             ("solver", "ts_type"): ("bdf", "beuler", "cn", "arkimex", "rosw"),
             ("solver", "linear"): ("direct", "fieldsplit")}
 
@@ -185,6 +195,11 @@ def _apply_set(data: dict, key: str, value):
 
 
 def _coerce(where: str, typ, value):
+    if isinstance(typ, tuple):   # one of several types (e.g. an int or a list of ints)
+        if any(isinstance(value, t) and not (t is int and isinstance(value, bool)) for t in typ):
+            return value
+        raise SceneError(f"{where}: expected {' or '.join(t.__name__ for t in typ)}, got "
+                         f"{type(value).__name__} ({value!r})")
     if typ is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if typ is float and isinstance(value, float) or isinstance(value, typ) and not (
@@ -384,18 +399,14 @@ def _check_cross(s: dict, model) -> None:
     if s["solver"]["linear"] == "fieldsplit" and not model.splits:
         raise SceneError(f"solver.linear = 'fieldsplit': model '{model.name}' has no block split "
                          "(the three-phase and liquid-solid models have transport | damage)")
-    dom = mesh["domain"]
-    if len(dom) != 2 or not all(isinstance(x, (int, float)) for x in dom) or not dom[1] > dom[0]:
-        raise SceneError(f"mesh.domain = {dom!r}: must be [x0, x1] with x1 > x0")
-    mesh["domain"] = [float(x) for x in dom]
-    if model.periodic_only and not mesh["periodic"]:
-        raise SceneError(f"mesh.periodic = false: model '{model.name}' is set on a periodic domain")
+    _check_mesh(mesh, model)
     if not time["t_end"] > time["t0"]:
         raise SceneError(f"time.t_end = {time['t_end']!r}: the time span ends before it starts "
                          f"(must be > time.t0 = {time['t0']})")
     for x in time["output_times"]:
         if not isinstance(x, (int, float)) or isinstance(x, bool) or not x > time["t0"]:
             raise SceneError(f"time.output_times: {x!r} is not a time after t0 = {time['t0']}")
+    _check_initial(init, mesh)
     # the initial gas fraction must lie strictly inside (0, porosity)
     if "phi_g" not in model.fields:
         if init["phi_g"] != 0.0:
@@ -415,3 +426,57 @@ def _check_cross(s: dict, model) -> None:
         raise SceneError(f"{key} = {p.get('S0', mean)} with initial.amplitude = {amp}: the initial gas fraction "
                          f"must stay in (0, {porosity:g}) (the porosity), it spans "
                          f"[{mean - amp:g}, {mean + amp:g}]")
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_mesh(mesh: dict, model) -> None:
+    """mesh.domain [x0, x1] or [[x0, x1], ...]; mesh.cells an int or one per direction;
+    mesh.periodic one flag or one per direction; the model's dimensions."""
+    dom = mesh["domain"]
+    if all(_number(x) for x in dom):
+        boxes = [dom]
+    elif all(isinstance(a, list) for a in dom) and 2 <= len(dom) <= 3:
+        boxes = dom
+    else:
+        raise SceneError(f"mesh.domain = {dom!r}: must be [x0, x1] (1D) or [[x0, x1], [y0, y1](, [z0, z1])]")
+    for b in boxes:
+        if len(b) != 2 or not all(_number(x) for x in b) or not b[1] > b[0]:
+            raise SceneError(f"mesh.domain = {dom!r}: each direction must be [lo, hi] with hi > lo (finite)")
+    mesh["domain"] = [float(x) for x in dom] if boxes is not dom else [[float(a), float(b)] for a, b in dom]
+    d = len(boxes)
+    cells = mesh["cells"]
+    if isinstance(cells, list):
+        if len(cells) != d or not all(isinstance(c, int) and not isinstance(c, bool) and c > 0 for c in cells):
+            raise SceneError(f"mesh.cells = {cells!r}: must be a positive int or {d} positive ints (one per direction)")
+    elif not cells > 0:
+        raise SceneError(f"mesh.cells = {cells!r} is out of range: must be > 0")
+    per = mesh["periodic"]
+    if isinstance(per, list) and (len(per) != d or not all(isinstance(p, bool) for p in per)):
+        raise SceneError(f"mesh.periodic = {per!r}: must be true/false or {d} flags (one per direction)")
+    ct = mesh["cell_type"]
+    if ct != "auto" and ct not in meshes.CELL_TYPES[d]:
+        raise SceneError(f"mesh.cell_type = {ct!r}: a {d}D mesh has cells {', '.join(meshes.CELL_TYPES[d])}")
+    if mesh["file"]:
+        if not Path(mesh["file"]).is_file():
+            raise SceneError(f"mesh.file = {mesh['file']!r}: no such file")
+    if not mesh["file"] and d not in model.dims:
+        raise SceneError(f"mesh.domain: a {d}D domain, but model '{model.name}' is set in "
+                         f"{' or '.join(f'{k}D' for k in model.dims)}")
+    flags = meshes.periodic(mesh)
+    if model.periodic_only and not all(flags):
+        raise SceneError(f"mesh.periodic = {per!r}: model '{model.name}' is set on a periodic domain")
+
+
+def _check_initial(init: dict, mesh: dict) -> None:
+    d = meshes.dim(mesh)
+    if init["spectrum"] == "mode" and (len(init["wave"]) != len(init["axes"] or range(d))
+                                       or not all(isinstance(k, int) for k in init["wave"])):
+        raise SceneError(f"initial.wave = {init['wave']!r}: one integer wave number per direction of "
+                         f"initial.axes (all {d} directions if empty)")
+    if not all(isinstance(a, int) and 0 <= a < d for a in init["axes"]):
+        raise SceneError(f"initial.axes = {init['axes']!r}: directions 0..{d - 1}")
+    if init["spectrum"] == "pfhub1" and d != 2:
+        raise SceneError("initial.spectrum = 'pfhub1': the PFHub benchmark 1 initial condition is 2D")

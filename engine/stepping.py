@@ -6,8 +6,8 @@ command line, e.g. -ts_bdf_order 3 -snes_monitor):
   damage) are kept out of the error norm with atol = -inf, rtol = 0;
   SNES newtonls with a backtracking line search and at most 10 iterations (a solve that needs
   more is cut by TS instead: cavity scene 5.3 s against 7.1 s with 20); KSP preonly + LU: PETSc's own with RCM
-  ordering on one rank (cavity scene, 1000 cells, t = 0.01: 8.3 s against 13.1 s with MUMPS,
-  same steps), MUMPS on several.
+  ordering on one rank in 1D (cavity scene, 1000 cells, t = 0.01: 8.3 s against 13.1 s with MUMPS,
+  same steps), MUMPS on several ranks and in 2D/3D.
 A step whose Newton solve fails (or meets a NaN) is rejected and retried with
 a smaller step; it is never accepted.
 """
@@ -75,7 +75,9 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     s = problem.scene.solver
     comm = problem.comm
     options = dict(DEFAULT_OPTIONS)
-    if comm.size == 1:   # PETSc's own banded-ordered LU beats MUMPS' set-up cost on one rank
+    if comm.size == 1 and problem.mesh.topology.dim == 1:
+        # 1D, one rank: PETSc's own banded-ordered LU beats MUMPS' set-up cost; in 2D RCM fills in
+        # (100 x 100 quads, 2 fields: 3.6 s per factorisation against 0.25 s with MUMPS)
         options.update({"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "rcm"})
     options["ts_adapt_dt_min"] = s["dt_min"]
     if s["dt_max"] > 0:

@@ -11,9 +11,8 @@ psi_bulk (Eq. Psi1) is linear in the nominal fractions with constant
 coefficients: it adds a constant to each potential and drops out of every
 gradient, so no scene includes it.
 
-Nothing here knows about meshes, dimensions or solvers: `forms.uniaxial`
-substitutes the uniaxial kinematics, a later multi-dimensional reduction will
-substitute others. The potentials, stresses and the damage equation are
+Nothing here knows about meshes, dimensions or solvers: the kinematics modules
+(`forms.uniaxial`, `forms.rigid`) substitute F, J and the fractions. The potentials, stresses and the damage equation are
 *derived* from these expressions (ufl.diff), never retyped.
 """
 from __future__ import annotations
@@ -24,7 +23,7 @@ from typing import Mapping, Sequence
 import ufl
 
 #: the energy terms a scene can select
-TERMS = ("mix", "elastic", "damage", "interface")
+TERMS = ("mix", "elastic", "damage", "interface", "polynomial")
 
 
 @dataclass(frozen=True)
@@ -128,7 +127,14 @@ def psi_interface(s: State, p: Mapping):
     return sum(terms) * s.J
 
 
+def psi_polynomial(s: State, p: Mapping):
+    """Polynomial double-well bulk energy of one conserved fraction (PFHub benchmark 1), times J:
+    rho_s (phi_g - c_alpha)^2 (c_beta - phi_g)^2."""
+    return p["rho_s"] * (s.phi_g - p["c_alpha"]) ** 2 * (p["c_beta"] - s.phi_g) ** 2 * s.J
+
+
 _TERM_FUNCTIONS = {
+    "polynomial": psi_polynomial,
     "mix": psi_mix,
     "elastic": psi_elastic,
     "damage": psi_damage,

@@ -114,20 +114,22 @@ def main(argv=None) -> int:
                 print(f"{name:20s} INVALID: {e}")
         return 0
 
-    def three_phase_scene(what):
-        """The scene of args, which must be a three-phase one; None (after one line) if not."""
+    def scene_for(what):
+        """The scene of args, whose model must offer the analysis `what`; None (after one line) if not."""
+        from forms.models import MODELS
         try:
             sc = scenes.load(args.scene, args.set)
-            if sc.model != "three-phase":
-                raise scenes.SceneError(f"{what}: scene '{sc.name}' has model '{sc.model}'; it needs a "
-                                        "three-phase scene (e.g. cavity)")
+            if what not in MODELS[sc.model].analyses:
+                offer = [n for n, m in MODELS.items() if what in m.analyses]
+                raise scenes.SceneError(f"{what}: scene '{sc.name}' has model '{sc.model}'; it needs a scene "
+                                        f"of model {' or '.join(offer)} (e.g. cavity)")
             return sc
         except scenes.SceneError as e:
             print(f"error: {e}", file=sys.stderr)
             return None
 
     if args.command == "lsa":
-        sc = three_phase_scene("lsa")
+        sc = scene_for("lsa")
         if sc is None:
             return 2
         from solver import lsa as lsa_cli
@@ -169,10 +171,12 @@ def main(argv=None) -> int:
         args.scene = args.scene or "cavity"
 
         def check_accuracy():
+            from forms.models import MODELS
             sc = scenes.load(args.scene, args.set)
-            if sc.model not in ("three-phase", "gas-liquid"):
+            if not MODELS[sc.model].compared_fields:
+                offer = [n for n, m in MODELS.items() if m.compared_fields]
                 raise scenes.SceneError(f"bench accuracy: scene '{sc.name}' has model '{sc.model}'; it "
-                                        "compares three-phase (cavity) or gas-liquid scenes")
+                                        f"compares scenes of model {', '.join(offer)}")
 
         def accuracy():
             from solver import bench
@@ -188,21 +192,24 @@ def main(argv=None) -> int:
             args.sweep, args.set, args.output, args.ranks_per_run, args.quiet))
 
     if args.command == "plot":
+        from engine import records
         from solver import plot
         dirs = []
         for d in args.output_dir:
             if (d / "sweep.json").is_file():
                 dirs += [Path(m["output"]) for m in json.loads((d / "sweep.json").read_text())["members"]]
-            elif (d / "summary.json").is_file():
+            elif records.has_summary(d):
                 dirs.append(d)
             else:
                 print(f"error: {d} is not a run's or a sweep's output directory (no summary.json)", file=sys.stderr)
                 return 2
-        models = {json.loads((d / "summary.json").read_text())["model"] for d in dirs}
+        models = {records.read_summary(d)["model"] for d in dirs}
+        from forms.models import MODELS
         pngs = []
-        if models == {"liquid-solid"}:   # the compaction figure, with the RMS inset for several runs
-            pngs.append(plot.compaction(dirs, args.output_dir[0]))
-        if len(dirs) == 1 or models != {"liquid-solid"}:
+        figure = MODELS[next(iter(models))].ensemble_figure if len(models) == 1 else None
+        if figure:   # e.g. the compaction figure, with the RMS inset for several runs
+            pngs.append(plot.ENSEMBLE[figure](dirs, args.output_dir[0]))
+        if len(dirs) == 1 or not figure:
             for d in dirs:
                 pngs += [plot.profiles(d, args.fields, args.times), plot.energy(d)]
         for png in pngs:
@@ -213,9 +220,9 @@ def main(argv=None) -> int:
     # validate everything before importing PETSc or creating any output
     try:
         if args.restart:
-            from engine import checkpoint
+            from engine import checkpoint, records
             ckpt = checkpoint.locate(args.restart)
-            data = scenes.from_resolved(checkpoint.read_meta(ckpt)["scene"])
+            data = scenes.from_resolved(records.read_meta(ckpt)["scene"])
             for key, value in scenes.parse_set(args.set):
                 if key == "preset":
                     raise scenes.SceneError("--preset/--set preset: a restart continues with the checkpoint's "

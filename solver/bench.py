@@ -16,15 +16,14 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from engine import fields, scene as scenes
+from engine import fields, records, scene as scenes
+from forms.models import MODELS
 from solver.studies import run_members
 
 REFERENCE = ["mesh.cells=4000", "solver.rtol=1e-7", "solver.atol=1e-7"]
 #: (cells, time tolerance, BDF order, element degree)
 VARIANTS = [(c, tol, 2, 1) for c in (250, 500, 1000, 2000) for tol in (1e-3, 1e-4, 1e-5)] + \
            [(1000, 1e-4, 1, 1), (1000, 1e-4, 3, 1), (250, 1e-5, 2, 2), (500, 1e-5, 2, 2)]
-#: per model: the fields compared in L2 and the metrics compared
-FIELDS = {"three-phase": ("phi_g", "phi_s"), "gas-liquid": ("phi_g",)}
 
 
 def _profile_at(outdir, name, t):
@@ -36,8 +35,24 @@ def _profile_at(outdir, name, t):
 
 
 def _metrics_at(outdir, t):
-    s = json.loads((Path(outdir) / "summary.json").read_text())
+    s = records.read_summary(outdir)
     return min(s["metrics"], key=lambda m: abs(m["t"] - t)), s
+
+
+def metric_errors(model, m: dict, ref: dict) -> dict:
+    """Errors of the model's compared metrics against the reference: counts as differences,
+    "relative" as |m - ref|/ref, "absolute" as |m - ref|."""
+    row = {}
+    for name, kind in model.compared_metrics:
+        v, r = m.get(name, np.nan), ref.get(name, np.nan)
+        if kind == "count":
+            row[name] = m.get(name)
+            row[f"{name}_error"] = m.get(name, 0) - ref.get(name, 0)
+        elif kind == "relative":
+            row[f"{name}_rel_error"] = abs(v - r) / r if r else abs(v)
+        else:
+            row[f"{name}_error"] = abs(v - r)
+    return row
 
 
 def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_run: int, quiet: bool,
@@ -51,7 +66,7 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
                         scenes.load(scene_name, base + [f"mesh.cells={cells}", f"solver.rtol={tol}",
                                                         f"solver.atol={tol}", f"solver.order={order}",
                                                         f"mesh.degree={degree}"])))
-    model = members[0][1].model
+    model = MODELS[members[0][1].model]
     rows = run_members(members, outdir, ranks_per_run, comm, quiet)
     if comm.rank != 0:
         return 0
@@ -63,22 +78,13 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
         for t in times:
             row = {"variant": name, "cells": sc.mesh["cells"], "degree": sc.mesh["degree"],
                    "tol": sc.solver["rtol"], "bdf_order": sc.solver["order"], "t": t}
-            for f in FIELDS[model]:
+            for f in model.compared_fields:
                 xr, vr = _profile_at(ref_dir, f, t)
                 x, v = _profile_at(outdir / name, f, t)
                 row[f"L2_{f}"] = float(np.sqrt(np.trapezoid((np.interp(xr, x, v) - vr) ** 2, xr)))
             mr, _ = _metrics_at(ref_dir, t)
             m, s = _metrics_at(outdir / name, t)
-            if model == "three-phase":
-                row["cavities"] = m.get("cavities")
-                row["cavities_error"] = m.get("cavities", 0) - mr.get("cavities", 0)
-                w, wr = m.get("cavity_width_mean", 0.0), mr.get("cavity_width_mean", 0.0)
-                row["width_rel_error"] = abs(w - wr) / wr if wr else abs(w)
-                row["packing_phi_s_error"] = abs(m.get("packing_phi_s", np.nan) - mr.get("packing_phi_s", np.nan))
-            else:
-                row["domains"] = m.get("domains")
-                row["domains_error"] = m.get("domains", 0) - mr.get("domains", 0)
-                row["phi_g_max_error"] = abs(m.get("phi_g_max", np.nan) - mr.get("phi_g_max", np.nan))
+            row.update(metric_errors(model, m, mr))
             for k in ("wall_time", "steps", "rejected", "newton_iterations", "linear_iterations",
                       "residual_assemblies", "jacobian_assemblies"):
                 row[k] = s.get(k)
@@ -89,17 +95,16 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
         w.writeheader()
         w.writerows(table)
     from solver import plot
-    png = plot.work_precision(outdir, table, times, FIELDS[model][-1])
+    png = plot.work_precision(outdir, table, times, model.compared_fields[-1])
     if not quiet:
         for row in table:
             if row["variant"] == "reference":
                 continue
-            errs = "  ".join(f"L2({f}) {row[f'L2_{f}']:.2e}" for f in FIELDS[model])
-            if model == "three-phase":
-                errs += (f"  cavities {row['cavities_error']:+d}  width {100 * row['width_rel_error']:5.1f} %"
-                         f"  packing {row['packing_phi_s_error']:.1e}")
-            else:
-                errs += f"  domains {row['domains_error']:+d}  max phi_g {row['phi_g_max_error']:.1e}"
+            errs = "  ".join(f"L2({f}) {row[f'L2_{f}']:.2e}" for f in model.compared_fields)
+            for name, kind in model.compared_metrics:
+                e = row[f"{name}_{'rel_' if kind == 'relative' else ''}error"]
+                errs += f"  {name} {e:+d}" if kind == "count" else \
+                    f"  {name} {100 * e:5.1f} %" if kind == "relative" else f"  {name} {e:.1e}"
             print(f"{row['variant']:>28s} t = {row['t']:<6g} {errs}  wall {row['wall_time']:6.1f} s "
                   f"steps {row['steps']}")
         print(f"{outdir / 'work_precision.csv'}\n{png}")

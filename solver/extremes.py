@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from engine import records
 from engine import scene as scenes
 
 CASES_FILE = scenes.RUN_DIR / "suites" / "extremes.toml"
@@ -68,7 +69,7 @@ def _checkpoint_time(path) -> float | None:
     from engine import checkpoint
     try:
         ck = checkpoint.locate(path)
-        meta = checkpoint.read_meta(ck)
+        meta = records.read_meta(ck)
         return float(meta["t"]) if math.isfinite(meta["t"]) and any(ck.iterdir()) else None
     except (OSError, ValueError, KeyError, json.JSONDecodeError):
         return None
@@ -78,10 +79,9 @@ def inspect(outdir) -> dict:
     """One row of the suite's table: the outcome of the run in outdir and whether it kept the contract."""
     outdir = Path(outdir)
     row = {"outcome": "no summary", "verdict": "FAIL: no summary.json"}
-    sfile = outdir / "summary.json"
-    if not sfile.is_file():
+    s = records.read_summary(outdir)
+    if s is None:
         return row
-    s = json.loads(sfile.read_text())
     drift = s.get("conserved", {}).get("relative_drift", {})
     mins = s.get("bounds_min", {})
     row = {"outcome": s["status"], "t_final": s.get("t_final"), "steps": s.get("steps"),

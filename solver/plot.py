@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from engine import fields  # noqa: E402
+from engine import fields, records  # noqa: E402
 
 def _save(fig, png: Path) -> Path:
     fig.tight_layout()
@@ -38,15 +38,15 @@ def profiles(outdir: Path, names=None, times=None, max_curves: int = 8) -> Path:
     axes[0, 0].legend(fontsize=7, ncol=4, loc="best")
     axes[-1, 0].set_xlabel("x")
     title = outdir.name
-    s = outdir / "summary.json"
-    if s.is_file():
-        title = f"{json.loads(s.read_text())['scene']} ({outdir.name})"
+    s = records.read_summary(outdir)
+    if s is not None:
+        title = f"{s['scene']} ({outdir.name})"
     fig.suptitle(title)
     return _save(fig, outdir / "profiles.png")
 
 
 def energy(outdir: Path) -> Path | None:
-    s = json.loads((Path(outdir) / "summary.json").read_text())
+    s = records.read_summary(outdir)
     rows = np.array(s.get("free_energy", []), dtype=float)
     mets = s.get("metrics", [])
     if rows.size == 0:
@@ -87,9 +87,7 @@ def compaction(outdirs, target: Path) -> Path:
     from analysis import sharp_interface as si
     runs = []
     for d in outdirs:
-        s = json.loads((Path(d) / "summary.json").read_text())
-        if s["model"] != "liquid-solid":
-            raise ValueError(f"{d} is not a compaction (liquid-solid) run")
+        s = records.read_summary(d)
         t, x, phi = fields.read(d, "phi")
         runs.append((s["parameters"]["Gamma2"], x, phi[-1], s["metrics"][-1].get("rms_sharp_interface"),
                      s["parameters"]))
@@ -111,6 +109,10 @@ def compaction(outdirs, target: Path) -> Path:
         ins.set_xlabel(r"$\Gamma_2$", fontsize=8), ins.set_ylabel(r"$\bar e_{rms}$", fontsize=8)
         ins.tick_params(labelsize=7)
     return _save(fig, Path(target) / "compaction.png")
+
+
+#: figures of several runs of one model (forms.models: Model.ensemble_figure)
+ENSEMBLE = {"compaction": compaction}
 
 
 def cavity_size(outdir: Path, table) -> Path:

@@ -19,7 +19,9 @@ from pathlib import Path
 
 from mpi4py import MPI
 
+from engine import records
 from engine import scene as scenes
+from forms.models import MODELS
 
 SWEEP_DIR = scenes.RUN_DIR / "sweeps"
 
@@ -76,8 +78,7 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
         if groups > 1 and not sub.bcast(_claim(claims / str(i)) if sub.rank == 0 else None, root=0):
             continue
         out = Path(outdir) / name
-        done = out / "summary.json"
-        before = json.loads(done.read_text()).get("status") if done.is_file() else None
+        before = (records.read_summary(out) or {}).get("status")
         if before == "completed" or keep_failed and before == "failed":
             status = f"{before} (kept)"
         else:
@@ -86,7 +87,7 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
                 status = "completed" if code == 0 else f"exit {code}"
             except RunFailure as e:
                 status = f"failed: {e}"
-        s = json.loads(done.read_text()) if done.is_file() else {}
+        s = records.read_summary(out) or {}
         row = {"member": name, "status": s.get("status", status), "wall_time": s.get("wall_time"),
                "steps": s.get("steps"), "metrics": (s.get("metrics") or [{}])[-1], "output": str(out)}
         if sub.rank == 0:
@@ -125,14 +126,13 @@ def sweep(name: str, overrides: list[str], outdir: Path | None, ranks_per_run: i
     rows = run_members(members, outdir, ranks_per_run, comm, quiet)
     if comm.rank == 0:
         outdir.mkdir(parents=True, exist_ok=True)
-        cols = {"three-phase": ["cavities", "cavity_width_mean", "packing_phi_s", "phi_g_max", "d_max"],
-                "liquid-solid": ["delta", "phi_at_1", "rms_sharp_interface", "d_max"],
-                "gas-liquid": ["domains", "phi_g_min", "phi_g_max"]}[members[0][1].model]
+        model = MODELS[members[0][1].model]
+        cols = list(model.columns)
         write_table(rows, outdir / "sweep.csv", cols)
         (outdir / "sweep.json").write_text(json.dumps({"sweep": spec, "members": rows}, indent=1))
         from solver import plot
-        png = plot.sweep(outdir, rows, spec["parameter"]) if members[0][1].model != "liquid-solid" \
-            else plot.compaction([r["output"] for r in rows], outdir)
+        png = plot.ENSEMBLE[model.ensemble_figure]([r["output"] for r in rows], outdir) \
+            if model.ensemble_figure else plot.sweep(outdir, rows, spec["parameter"])
         if not quiet:
             print(f"{outdir / 'sweep.csv'}\n{png}")
             for r in rows:

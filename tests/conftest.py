@@ -2,8 +2,11 @@
 skipped when pytest itself runs under mpirun; in-process tests run on every rank."""
 from __future__ import annotations
 
+import fcntl
 import json
 import os
+import signal
+import time
 import subprocess
 import sys
 from pathlib import Path
@@ -35,7 +38,8 @@ def run_cli(*args, ranks=None, check=True, timeout=600, **kw) -> subprocess.Comp
 
 
 def summary(outdir) -> dict:
-    return json.loads((Path(outdir) / "summary.json").read_text())
+    from engine import records
+    return records.read_summary(outdir)
 
 
 def children(ppid: int) -> list[int]:
@@ -50,6 +54,46 @@ def children(ppid: int) -> list[int]:
             if int(stat.rsplit(")", 1)[1].split()[1]) == ppid:
                 out.append(int(d))
     return out
+
+
+def kill_after_checkpoint(scene_args, outdir, min_step, timeout=120, ranks=2):
+    """Start `run *scene_args` on `ranks` ranks, kill -9 it (launcher and ranks) once a checkpoint
+    of step >= min_step exists, wait for the output lock to be free; returns the exit code."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen(solver_cmd("run", *scene_args, "--output", str(outdir), ranks=ranks), cwd=ROOT, env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    latest = outdir / "checkpoints" / "latest"
+    t0 = time.time()
+    try:
+        while time.time() - t0 < timeout:
+            if latest.is_file():
+                name = latest.read_text().strip()
+                if name and int(name.split("-")[1]) >= min_step:
+                    break
+            if p.poll() is not None:
+                pytest.fail("the run finished before it could be killed")
+            time.sleep(0.002)
+        # kill -9 the launcher and every rank at once (the ranks have their own process groups)
+        for pid in [p.pid] + children(p.pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    finally:
+        p.wait()
+    # the ranks (own process groups) die once their launcher is gone; wait for the lock
+    fd = os.open(outdir / ".lock", os.O_RDWR)
+    try:
+        for _ in range(3000):
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_UN)
+                break
+            except BlockingIOError:
+                time.sleep(0.01)
+    finally:
+        os.close(fd)
+    return p.returncode
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 
 from conftest import ROOT, SMALL, children as _children, run_cli, serial_only, solver_cmd, summary
-from engine import checkpoint
+from engine import checkpoint, records
 
 pytestmark = serial_only
 
@@ -24,7 +24,7 @@ def test_failed_run_reports_and_keeps_checkpoint(tmp_path):
     s = summary(out)
     assert s["status"] == "failed" and "DIVERGED_STEP_REJECTED" in s["reason"] and "t = " in s["reason"]
     ckpt = checkpoint.locate(out)
-    assert checkpoint.read_meta(ckpt)["t"] == 0.0
+    assert records.read_meta(ckpt)["t"] == 0.0
     with h5py.File(out / "fields.h5") as f:
         for name in f["Function"]:
             for ds in f["Function"][name].values():
@@ -53,7 +53,7 @@ def test_sigterm_checkpoints_and_restarts(tmp_path):
     assert p.wait(timeout=120) != 0
     s = summary(out)
     assert s["status"] == "interrupted" and "SIGTERM" in s["reason"]
-    meta = checkpoint.read_meta(checkpoint.locate(out))
+    meta = records.read_meta(checkpoint.locate(out))
     assert math.isclose(meta["t"], s["t_final"], rel_tol=1e-12) and meta["t"] < 0.2
     run_cli("run", "--restart", str(out), "--quiet")
     s = summary(out)
@@ -69,7 +69,7 @@ def test_max_steps_stops_with_a_checkpoint_and_continues(tmp_path):
     s = summary(out)
     assert s["status"] == "stopped" and "max_steps" in s["reason"] and s["steps"] == 15
     assert s["t_final"] < 0.01
-    assert checkpoint.read_meta(checkpoint.locate(out))["t"] == s["t_final"]
+    assert records.read_meta(checkpoint.locate(out))["t"] == s["t_final"]
     run_cli("run", "--restart", str(out), "--set", "solver.max_steps=100000", "--quiet")
     s = summary(out)
     assert s["status"] == "completed" and math.isclose(s["t_final"], 0.01)

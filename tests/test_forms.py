@@ -7,7 +7,11 @@ import ufl
 from mpi4py import MPI
 
 from forms import energy
-from forms.uniaxial import GAS_LIQUID, dxg, lumped, uniaxial_state, weak_derivative
+from forms.gradient_flow import dxg, lumped, weak_derivative
+from forms.models import MODELS
+from forms.uniaxial import uniaxial_state
+
+GAS_LIQUID = MODELS["gas-liquid"]
 
 P = {"Mr": 50.0, "chi_gl": 3.5, "Gamma1": 2e-4, "Gamma2": 3e-4, "Gamma3": 1e-4}
 
@@ -45,7 +49,7 @@ def test_potential_and_printed_chemical_potential():
     phi = _smooth_phi(mesh)
     V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
     w = ufl.TestFunction(V)
-    Pg, Gg = ufl.variable(phi), ufl.variable(phi.dx(0))
+    Pg, Gg = ufl.variable(phi), ufl.variable(ufl.grad(phi))
     s = uniaxial_state(Pg, 1 - Pg, Gg, -Gg, 0, 0, P, solid=False)
     f = energy.psi(s, P, GAS_LIQUID.terms)
     derived = dolfinx.fem.assemble_vector(dolfinx.fem.form(weak_derivative(f, Pg, Gg, w)))

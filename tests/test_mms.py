@@ -12,10 +12,12 @@ from mpi4py import MPI
 
 import dolfinx
 from forms import energy
-from forms.uniaxial import MODELS, uniaxial_state
 from engine import scene, stepping
 from engine.initial import interpolate_fields
+from engine.loop import RunState, advance
 from engine.problem import build
+from forms.models import MODELS
+from forms.uniaxial import uniaxial_state
 
 SET = ["Gamma1=1e-3", "Gamma2=1e-3", "Gamma3=5e-4", "kappa_c=1e-2", "Lambda_d=1e-3", "Mr=5",
        "solver.rtol=1e-9", "solver.atol=1e-9", "time.t_end=0.02", "initial.amplitude=0.0"]
@@ -48,17 +50,14 @@ def solve(n):
         return -model.forms(u_ex, u_t_ex, v, p).residual
 
     pb = build(sc, MPI.COMM_WORLD, source=source)
-    interpolate_fields(pb, {name: (lambda x, i=i: exact(x, 0.0, np)[i])
+    interpolate_fields(pb, {name: (lambda x, i=i: exact(x[0], 0.0, np)[i])
                             for i, name in enumerate(("phi_g", "phi", "d"))})
     pb.solve_algebraic()
     x = pb.create_vector()
     pb.get_state(x)
     ts = stepping.make_ts(pb, x, 0.0, 1e-5)
-    while ts.getTime() < T * (1 - 1e-12):
-        if ts.getTime() + ts.getTimeStep() > T:
-            ts.setTimeStep(T - ts.getTime())
-        ts.step()
-        assert ts.getConvergedReason() >= 0
+    state = advance(RunState(problem=pb, ts=ts, x=x, t=0.0, t_end=T))   # the run's loop, no hooks
+    assert state.status == "completed", state.reason
     pb.set_state(x)
     pb.time.value = T
     xs = ufl.SpatialCoordinate(pb.mesh)[0]

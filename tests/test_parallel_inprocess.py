@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from engine import scene
+from engine import records, scene
 from solver.run import run
 
 SMALL = ["mesh.cells=128", "initial.grid=128", "Gamma1=1e-3", "time.t_end=2e-3", "time.outputs=4"]
@@ -23,7 +23,7 @@ def test_run_in_process_conserves_gas_and_writes_outputs():
     out = _shared_tmp() / "gl"
     sc = scene.load("gas-liquid", SMALL)
     assert run(sc, out, quiet=True, comm=comm) == 0
-    s = json.loads((out / "summary.json").read_text())
+    s = records.read_summary(out)
     assert s["status"] == "completed" and s["ranks"] == comm.size
     assert abs(s["conserved"]["relative_drift"]["gas"]) < 1e-10
     E = np.array(s["free_energy"])[:, 1]

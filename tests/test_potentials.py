@@ -11,7 +11,8 @@ import ufl
 from mpi4py import MPI
 
 from forms import energy
-from forms.uniaxial import effective_stress, flux_potentials, uniaxial_state
+from forms.gradient_flow import flux_potentials
+from forms.uniaxial import effective_stress, uniaxial_state
 
 P = {"phi0": 0.5, "Theta": 1e-4, "D": 2.0, "varsigma": 0.1, "chi_gl": 3.5, "chi_gs": 3.0,
      "Gamma1": 1e-4, "Gamma2": 2e-4, "Gamma3": 5e-5, "kappa_c": 1e-2, "Lambda_d": 1e-3, "Mr": 50.0}
@@ -126,6 +127,6 @@ def test_damage_equation_d_ND(state):
 
 
 def test_as_printed_option_differs_only_in_Pi_l():
-    from forms.uniaxial import printed_Pi_l_correction
+    from forms.gradient_flow import printed_Pi_l_correction
     phi_g, phi, _ = STATES["compressed"]
     assert l2(printed_Pi_l_correction(phi_g, phi - phi_g, P) + P["chi_gl"] * phi_g * (1 - phi)) < 1e-14

@@ -1,6 +1,5 @@
 """Checkpoint/restart: a run killed with SIGKILL and restarted from its last checkpoint,
 on 2 ranks and on 1 rank, reaches the final state of an uninterrupted run."""
-import fcntl
 import os
 import shutil
 import signal
@@ -10,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, children as _children, run_cli, serial_only, solver_cmd, summary
-from engine import checkpoint, fields
+from conftest import ROOT, kill_after_checkpoint, run_cli, serial_only, solver_cmd, summary
+from engine import checkpoint, fields, records
 
 pytestmark = serial_only
 
@@ -21,41 +20,7 @@ SCENE = ["gas-liquid", "--set", "mesh.cells=400", "--set", "initial.grid=400", "
 
 
 def _kill_after_checkpoint(outdir, min_step, timeout=120):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen(solver_cmd("run", *SCENE, "--output", str(outdir), ranks=2), cwd=ROOT, env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    latest = outdir / "checkpoints" / "latest"
-    t0 = time.time()
-    try:
-        while time.time() - t0 < timeout:
-            if latest.is_file():
-                name = latest.read_text().strip()
-                if name and int(name.split("-")[1]) >= min_step:
-                    break
-            if p.poll() is not None:
-                pytest.fail("the run finished before it could be killed")
-            time.sleep(0.002)
-        # kill -9 the launcher and every rank at once (the ranks have their own process groups)
-        for pid in [p.pid] + _children(p.pid):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-    finally:
-        p.wait()
-    # the ranks (own process groups) die once their launcher is gone; wait for the lock
-    fd = os.open(outdir / ".lock", os.O_RDWR)
-    try:
-        for _ in range(3000):
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                fcntl.flock(fd, fcntl.LOCK_UN)
-                break
-            except BlockingIOError:
-                time.sleep(0.01)
-    finally:
-        os.close(fd)
-    return p.returncode
+    return kill_after_checkpoint(SCENE, outdir, min_step, timeout)
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +36,7 @@ def test_kill9_then_restart(reference, tmp_path, ranks):
     rc = _kill_after_checkpoint(out, min_step=150)
     assert rc == -signal.SIGKILL
     ckpt = checkpoint.locate(out)                    # the last checkpoint is complete and readable
-    meta = checkpoint.read_meta(ckpt)
+    meta = records.read_meta(ckpt)
     assert 0 < meta["t"] < 0.02 and meta["counts"]["steps"] >= 150
     p = run_cli("run", "--restart", str(out), "--quiet", ranks=ranks)
     s = summary(out)

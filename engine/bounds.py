@@ -1,0 +1,47 @@
+"""Where the unknowns are: non-finite values and the minima of the quantities that must stay
+positive, at the nodes of the unknowns' element, with the place of each minimum."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def minima(problem) -> dict:
+    """{name: (min over the nodes, coordinates of the minimum)} of each positive quantity."""
+    if not problem.positivity:
+        return {}
+    V = next(iter(problem.positivity.values()))[0].function_space
+    nloc = V.dofmap.index_map.size_local
+    xs = V.tabulate_dof_coordinates()[:nloc, : V.mesh.geometry.dim]
+    out = {}
+    for name, (fn, expr) in problem.positivity.items():
+        fn.interpolate(expr)
+        vals = np.nan_to_num(fn.x.array[:nloc], nan=-np.inf)
+        i = int(np.argmin(vals)) if vals.size else -1
+        local = (float(vals[i]), tuple(float(c) for c in xs[i])) if vals.size else (np.inf, ())
+        out[name] = min(problem.comm.allgather(local), key=lambda m: m[0])
+    return out
+
+
+def where(coords) -> str:
+    return f"x = {coords[0]:.6f}" if len(coords) == 1 else "x = (" + ", ".join(f"{c:.6f}" for c in coords) + ")"
+
+
+def describe(m: dict) -> str:
+    return ", ".join(f"min {k} = {v:.3e} at {where(x)}" for k, (v, x) in m.items()) or "no bounded quantities"
+
+
+def violation(problem) -> tuple[str | None, dict]:
+    """The first violation (a non-finite unknown, or a positive quantity <= 0), described, and
+    the minimum of each positive quantity: (description or None, {name: min})."""
+    n = problem.n_owned()
+    bad = None
+    arr = problem.u.x.array[:n]
+    if not np.all(np.isfinite(arr)):
+        i = int(np.flatnonzero(~np.isfinite(arr))[0])
+        f = next(f for f in problem.model.fields if i in set(problem.field_dofs(f).tolist()))
+        bad = f"non-finite {f} in the solution"
+    bad = next((b for b in problem.comm.allgather(bad) if b), None)
+    m = minima(problem)
+    if bad is None:
+        bad = next((f"{k} = {v:.3e} <= 0 at {where(x)}" for k, (v, x) in m.items() if not v > 0), None)
+    return bad, {k: v for k, (v, _) in m.items()}

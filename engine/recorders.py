@@ -1,0 +1,183 @@
+"""The standard records of a run (hooks of engine.loop.advance): PETSc monitors, the free
+energy at every accepted step, fields and metrics at the output times, checkpoints, the
+progress line and summary.json. What they collect lives in state.extra, so that a checkpoint
+carries it and a restart continues it."""
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+from engine import checkpoint, metrics, output, records
+
+
+class Monitor:
+    """PETSc's own monitors (-ts_monitor ...) on accepted steps."""
+
+    def accepted(self, state):
+        state.ts.monitor(state.ts.getStepNumber(), state.t, state.x)
+
+
+class EnergyLog:
+    """[t, E] at the start and at every accepted step (state.extra["free_energy"]); with csv,
+    also appended to that file as time,free_energy (the PFHub upload format), flushed every
+    step so a killed run keeps its curve."""
+
+    def __init__(self, csv_path: Path | None = None):
+        self.csv_path = csv_path
+
+    def start(self, state):
+        rows = state.extra.setdefault("free_energy", [])
+        if not rows:
+            rows.append([state.t, state.problem.free_energy()])
+        if self.csv_path is not None and state.comm.rank == 0:
+            with open(self.csv_path, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(["time", "free_energy"])
+                w.writerows([r[0], repr(r[1])] for r in rows)
+
+    def accepted(self, state):
+        e = state.problem.free_energy()
+        state.extra["free_energy"].append([state.t, e])
+        if self.csv_path is not None and state.comm.rank == 0:
+            with open(self.csv_path, "a") as f:
+                f.write(f"{state.t!r},{e!r}\n")
+
+
+class Outputs:
+    """Fields (fields.xdmf) and the model's metrics at the output times. Between two step ends
+    the evolving fields are interpolated by TS and the algebraic ones re-solved. The initial
+    state of a fresh run is always written."""
+
+    def __init__(self, writer: output.FieldWriter, times, summary=None, fresh: bool = True):
+        self.writer, self.times, self.summary, self.fresh = writer, list(times), summary, fresh
+        self.last = None
+
+    def start(self, state):
+        state.extra.setdefault("metrics", [])
+        self.y = state.x.duplicate()
+        self.times = [s for s in self.times if s > state.t * (1 + 1e-12)]
+        if self.fresh:
+            self.record(state, state.t)
+
+    def record(self, state, t_out):
+        fields = state.problem.update_outputs()
+        self.writer.write(fields, t_out)
+        m = metrics.compute(state.problem)
+        m["t"] = t_out
+        state.extra["metrics"].append(m)
+        state.extra["fields_written"] = True
+        self.last = t_out
+
+    def accepted(self, state):
+        problem = state.problem
+        while self.times and self.times[0] <= state.t * (1 + 1e-12):
+            t_out = self.times.pop(0)
+            if t_out < state.t:
+                state.ts.interpolate(max(t_out, state.t_prev), self.y)
+                problem.set_state(self.y)
+                problem.solve_algebraic()
+            self.record(state, t_out)
+            problem.set_state(state.x)
+            if self.summary:
+                self.summary.write(state)
+
+    def finish(self, state):
+        if state.stop_output and self.last != state.t:
+            self.record(state, state.t)
+        self.writer.close()
+
+
+class Checkpoints:
+    """A checkpoint at the start of a fresh run, every `every_steps` steps or `every_seconds`
+    of wall time, and at the end whatever the outcome (after a failure: of the last good
+    state, named in the reason)."""
+
+    def __init__(self, outdir: Path, scene, every_steps: int, every_seconds: float, keep: int,
+                 fresh: bool = True, segment: int = 0):
+        self.outdir, self.scene, self.fresh, self.segment = outdir, scene, fresh, segment
+        self.every_steps, self.every_seconds, self.keep = every_steps, every_seconds, keep
+
+    def write(self, state):
+        ex = state.extra
+        meta = {"t": state.t, "dt": state.dt, "segment": self.segment, "scene": self.scene.as_dict(),
+                "counts": {**state.counts(), "bound_rejections": ex.get("bound_rejections", 0)},
+                "start_totals": ex["start_totals"], "ranks": state.comm.size,
+                "records": {"free_energy": ex.get("free_energy", []), "metrics": ex.get("metrics", []),
+                            "bounds_min": ex.get("bounds_min", {})}}
+        ex["last_checkpoint"] = str(checkpoint.write(state.problem, self.outdir, meta, keep=self.keep))
+        self.step, self.wall = state.ts.getStepNumber(), time.perf_counter()
+
+    def start(self, state):
+        self.step, self.wall = state.ts.getStepNumber(), time.perf_counter()
+        if self.fresh:
+            self.write(state)
+
+    def accepted(self, state):
+        due = (self.every_steps and state.ts.getStepNumber() - self.step >= self.every_steps) or \
+              (self.every_seconds and time.perf_counter() - self.wall >= self.every_seconds)
+        if state.comm.allreduce(bool(due), op=MPI.LOR):
+            self.write(state)
+
+    def finish(self, state):
+        self.write(state)
+        if state.status == "failed":
+            state.reason += f"; checkpoint of the last good state: {state.extra['last_checkpoint']}"
+
+
+class ProgressLog:
+    def __init__(self, progress: output.Progress):
+        self.progress = progress
+
+    def _show(self, state, force=False):
+        c = state.counts()
+        self.progress.step(state.t, state.dt, c["steps"], c["newton_iterations"], c["rejected"], force=force)
+
+    def accepted(self, state):
+        self._show(state)
+
+    def finish(self, state):
+        if state.status == "failed":
+            self.progress.on = state.comm.rank == 0
+            self.progress.message(f"run failed: {state.reason}")
+        self._show(state, force=True)
+
+
+class Summary:
+    """summary.json: written at the start, at every output time (through Outputs) and at the end."""
+
+    def __init__(self, outdir: Path, header: dict, wall0: float, prev_wall: float = 0.0):
+        self.outdir, self.header, self.wall0, self.prev_wall = outdir, header, wall0, prev_wall
+        self.loop0 = None
+
+    def start(self, state):
+        self.loop0 = time.perf_counter()
+        self.write(state)
+
+    def write(self, state, status=None):
+        ex = state.extra
+        totals = state.problem.conserved()
+        start = ex["start_totals"]
+        drift = {k: (totals[k] - start[k]) / max(abs(start[k]), 1e-300) for k in totals}
+        now = time.perf_counter()
+        data = dict(self.header)
+        data.update({
+            "status": status or "running", "reason": state.reason if status else None,
+            "t_final": state.t, "dt_last": state.dt, **state.counts(),
+            "wall_time": now - self.wall0 + self.prev_wall,
+            # set-up (mesh, forms, JIT, initial state) and the time loop, this segment
+            "setup_time": (self.loop0 or now) - self.wall0,
+            "loop_time": now - self.loop0 if self.loop0 else 0.0,
+            "conserved": {"start": start, "end": totals, "relative_drift": drift},
+            "free_energy": ex.get("free_energy", []), "metrics": ex.get("metrics", []),
+            "last_checkpoint": ex.get("last_checkpoint"),
+            "bounds_min": ex.get("bounds_min", {}),   # minimum over the nodes and the accepted steps
+            "bound_rejections": ex.get("bound_rejections", 0),   # steps retried because they left the bounds
+        })
+        records.write_summary(self.outdir, data, state.comm)
+        return data
+
+    def finish(self, state):
+        self.final = self.write(state, status=state.status)

@@ -1,0 +1,80 @@
+"""The gradient-flow structure shared by every model, in any dimension (grad/div only).
+
+Each model is E = integral of f dx with f the free energy per unit current volume; the
+exchange potentials nu_a = delta E/delta phi_a are unknowns of the mixed system, obtained from
+f with ufl.diff (weak_derivative); mechanical equilibrium turns them into the flux-driving
+potentials (flux_potentials) and the Darcy-like fluxes follow (relative_fluxes).
+
+Quadrature: terms tested with v itself use `lumped(v)` (Gauss-Lobatto points at the nodes of
+tensor-product cells, the vertex rule on simplices: a diagonal mass, nodal values decide the
+bounds); terms tested with grad v use `dxg(v)`, one fixed Gauss rule for the residual and its
+Jacobian.
+"""
+from __future__ import annotations
+
+import ufl
+
+_TENSOR_CELLS = ("interval", "quadrilateral", "hexahedron")
+
+
+def _degree(v) -> int:
+    """Polynomial degree of a test function (or a component of a mixed one)."""
+    return max(1, ufl.algorithms.estimate_total_polynomial_degree(v))
+
+
+def _cellname(v) -> str:
+    return ufl.domain.extract_unique_domain(v).ufl_cell().cellname()
+
+
+def lumped(v):
+    """Measure of the terms tested with v itself (not grad v): the nodal (lumped) rule of v's
+    GLL-node Lagrange element, so that nodal values decide them (a discrete maximum principle
+    for the damage, the logarithms evaluated only at the nodes, where the solver checks the
+    bounds). Degree 1: the vertex rule on any cell."""
+    k, cell = _degree(v), _cellname(v)
+    if cell in _TENSOR_CELLS:
+        return ufl.dx(metadata={"quadrature_rule": "GLL", "quadrature_degree": 2 * k - 1})
+    if k == 1:
+        return ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+    raise ValueError(f"lumped (nodal) quadrature of degree {k} on {cell} cells does not exist; "
+                     "use degree 1 or quadrilateral/hexahedral cells")
+
+
+def dxg(v):
+    """Measure of the terms tested with grad v: a fixed Gauss rule (k + 1 points per direction
+    for degree k), the same for the residual and its Jacobian, so that Newton sees the exact
+    derivative of what it solves."""
+    return ufl.dx(metadata={"quadrature_degree": 2 * _degree(v)})
+
+
+def weak_derivative(f, var, grad_var, v):
+    """Weak form of delta(integral f dx)/delta var in direction v (var, grad_var: ufl.variable)."""
+    return ufl.diff(f, var) * v * lumped(v) + ufl.inner(ufl.diff(f, grad_var), ufl.grad(v)) * dxg(v)
+
+
+def exchange_potentials(f, variables, tests):
+    """Weak forms nu_a v_a - delta E/delta phi_a [v_a] for (nu_a, (Pa, Ga), v_a) triples."""
+    return sum(nu * v * lumped(v) - weak_derivative(f, P, G, v) for nu, (P, G), v in zip(*variables, tests))
+
+
+def flux_potentials(phi_g, phi_l, grad_nu_g, grad_nu_l):
+    """Gradients of the flux-driving potentials (Psi_a + sigma' + K) from mechanical equilibrium:
+    grad mu_g = (1-phi_g) grad nu_g - phi_l grad nu_l, grad mu_l = -phi_g grad nu_g + (1-phi_l) grad nu_l.
+    grad_nu_g = 0 for a scene without gas."""
+    if isinstance(grad_nu_g, (int, float)) and grad_nu_g == 0:
+        return -phi_l * grad_nu_l, (1 - phi_l) * grad_nu_l
+    return (1 - phi_g) * grad_nu_g - phi_l * grad_nu_l, -phi_g * grad_nu_g + (1 - phi_l) * grad_nu_l
+
+
+def relative_fluxes(phi_g, phi, dmu_g, dmu_l, p):
+    """Fluxes relative to the mixture of gas and of pore fluid (Eqs. Gas evolution, Porosity
+    evolution) with w_g = -Mr phi_g grad mu_g, w_l = -phi_l grad mu_l (Eq. Darcy-like):
+    J_g = (1 - phi_g) w_g - phi_g w_l and J_phi = (1 - phi)(w_g + w_l)."""
+    w_g = -p["Mr"] * phi_g * dmu_g
+    w_l = -(phi - phi_g) * dmu_l
+    return (1 - phi_g) * w_g - phi_g * w_l, (1 - phi) * (w_g + w_l)
+
+
+def printed_Pi_l_correction(phi_g, phi_l, p):
+    """Printed Pi_l minus the derived one (ERRATA item 1): -chi_gl phi_g phi_s."""
+    return -p["chi_gl"] * phi_g * (1 - phi_g - phi_l)

@@ -1,0 +1,60 @@
+"""What a model is: its unknowns, its forms and everything else that is model-specific.
+
+A model is plain data plus functions; the engine and the commands ask it, and nothing outside
+forms/models/ branches on a model's name."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import ufl
+
+
+@dataclass(frozen=True)
+class Forms:
+    """What a model hands to the solver: UFL forms and expressions, nothing else."""
+
+    residual: ufl.Form                      # F(u, u_t; v) = 0
+    energy: ufl.Form                        # E = integral of f dx
+    totals: Mapping[str, ufl.Form]          # conserved integrals, e.g. gas
+    outputs: Mapping[str, ufl.core.expr.Expr]   # fields written to fields.xdmf
+    positive: Mapping[str, ufl.core.expr.Expr]  # quantities that must stay > 0
+
+
+@dataclass(frozen=True)
+class Model:
+    """A scene's model.
+
+    fields: unknowns in order; algebraic: those without a time derivative (kept out of the
+    time-error norm); build(u, u_t, v, p, terms[, potentials]) -> Forms;
+    initial(parameters, initial_table, eta) -> {field: number or callable(x)} with x the
+    (3, n) coordinates and eta the scene's seeded perturbation (callable(x));
+    metrics(snapshot, scene) -> dict (analysis.snapshot.Snapshot of the output fields);
+    dims: mesh dimensions the model's kinematics supports."""
+
+    name: str
+    fields: Sequence[str]
+    algebraic: Sequence[str]
+    terms: Sequence[str]
+    parameters: Sequence[str]
+    build: Callable[..., Forms] = field(repr=False)
+    initial: Callable[..., Mapping] = field(repr=False)
+    metrics: Callable[..., dict] = field(repr=False)
+    dims: Sequence[int] = (1,)
+    periodic_only: bool = False
+    potentials: Sequence[str] = ("derived",)   # variants of the potentials this model offers
+    splits: Mapping[str, Sequence[str]] | None = None   # named blocks for PCFIELDSPLIT
+    bounds: Mapping[str, tuple] = field(default_factory=dict)   # admissible range of a field, e.g. d in [0, 1]
+    initial_keys: Sequence[str] = ()           # [initial] keys this model reads (besides the perturbation)
+    columns: Sequence[str] = ()                # metrics shown in sweep tables
+    compared_fields: Sequence[str] = ()        # fields the work-precision bench compares in L2
+    compared_metrics: Sequence[tuple] = ()     # (metric, "count" | "relative" | "absolute")
+    ensemble_figure: str | None = None         # plot of several runs of this model (solver.plot)
+    analyses: Sequence[str] = ()               # commands that apply to this model, e.g. "lsa"
+    mesh_defaults: Mapping = field(default_factory=dict)
+
+    def forms(self, u, u_t, v, p, terms=None, potentials="derived") -> Forms:
+        if potentials not in self.potentials:
+            raise ValueError(f"model {self.name} offers potentials {self.potentials}, not {potentials!r}")
+        kw = {"potentials": potentials} if len(self.potentials) > 1 else {}
+        return self.build(u, u_t, v, p, tuple(terms or self.terms), **kw)
