@@ -200,6 +200,16 @@ def _check(where, check, value):
             raise SceneError(f"{where} = {value!r} is out of range: must be {allowed}")
 
 
+_NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.")
+
+
+def _check_name(name: str) -> None:
+    """The scene name is the default output directory output/<name>: a plain name only."""
+    if not name or name in (".", "..") or len(name) > 100 or not set(name) <= _NAME_CHARS:
+        raise SceneError(f"name: {name!r} is not a plain name: must be 1 to 100 letters, digits, '-', '_' "
+                         "or '.' (no path separators), not '.' or '..'")
+
+
 #: what a preset may change: numerics, never physics
 PRESET_SECTIONS = ("mesh", "solver")
 
@@ -274,6 +284,7 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
             out[key] = copy.deepcopy(default)
         else:
             out[key] = _coerce(key, typ, data[key])
+    _check_name(out["name"])
     _check_presets(out["presets"])
     if out["preset"] != "default" and out["preset"] not in out["presets"]:
         raise SceneError(f"preset = {out['preset']!r}: this scene defines {', '.join(['default', *out['presets']])}")
