@@ -184,11 +184,24 @@ def _apply_set(data: dict, key: str, value):
                          f"or a parameter name: {', '.join(PARAMETERS)})")
 
 
+def _finite_or_raise(where: str, value) -> None:
+    """Every float of a scene is finite: no key accepts inf or nan (lists: every element)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SceneError(f"{where}: {value!r} is not allowed: must be a finite number")
+    if isinstance(value, list):
+        for i, x in enumerate(value):
+            _finite_or_raise(f"{where}[{i}]", x)
+
+
 def _coerce(where: str, typ, value):
     if typ is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise SceneError(f"{where}: {value} is too large: must be a finite number") from None
     if typ is float and isinstance(value, float) or isinstance(value, typ) and not (
             typ is int and isinstance(value, bool)):
+        _finite_or_raise(where, value)
         return value
     raise SceneError(f"{where}: expected {typ.__name__}, got {type(value).__name__} ({value!r})")
 

@@ -50,3 +50,26 @@ def test_cli_path_name_writes_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+# ---- 9: every float finite (no key accepts inf or nan)
+
+FLOATS = ["D=inf", "Gamma1=inf", "mesh.domain=[0.0, inf]", "time.t_end=inf", "solver.rtol=inf",
+          "solver.dt0=inf", "solver.dt_max=inf", "time.steady_tol=inf", "checkpoint.every_seconds=inf",
+          "time.output_times=[0.5, inf]", "D=nan", "chi_gl=-inf", "time.t_end=1e400"]
+# a parameter given as an expression that is not finite (Lambda_d = "D*1e400"): see test_bad_expressions
+
+
+@pytest.mark.parametrize("item", FLOATS)
+def test_non_finite_refused(item):
+    key = item.split("=")[0]
+    refused("cavity", [item], key if "." in key else f"parameters.{key}")
+
+
+@serial_only
+@pytest.mark.parametrize("item", ["solver.rtol=inf", "time.steady_tol=inf", "mesh.domain=[0.0, inf]"])
+def test_cli_non_finite(tmp_path, item):
+    out = tmp_path / "out"
+    p = run_cli("run", "cavity", "--set", item, "--output", str(out), check=False, timeout=120)
+    one_line_exit_2(p, item.split("=")[0])
+    assert not out.exists()
+
+
