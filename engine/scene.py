@@ -350,8 +350,7 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
             expressions[key] = params[key]
         else:
             resolved[key] = _coerce(where, float, params[key])
-    for key, text in expressions.items():   # e.g. Lambda_d = "0.1 * Gamma2"
-        resolved[key] = _evaluate(f"parameters.{key}", text, resolved)
+    resolved.update(_evaluate_all(expressions, resolved))   # e.g. Lambda_d = "0.1 * Gamma2"
     for key in model.parameters:
         _check(f"parameters.{key}", PARAMETERS[key][0], resolved[key])
     out["parameters"] = {k: resolved[k] for k in model.parameters}
@@ -371,27 +370,92 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
         ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
 
+#: bounds of a parameter expression: its length, its number of syntax nodes, |exponent| of **
+EXPR_MAX_CHARS, EXPR_MAX_NODES, EXPR_MAX_EXPONENT = 200, 100, 100
 
-def _evaluate(where: str, text: str, values: dict) -> float:
-    """A parameter given as arithmetic of other (numeric) parameters: "0.1 * Gamma2"."""
+
+def _parse_expression(where: str, text: str) -> ast.Expression:
+    if len(text) > EXPR_MAX_CHARS:
+        raise SceneError(f"{where}: the expression is too long ({len(text)} characters): at most {EXPR_MAX_CHARS}")
+    try:
+        tree = ast.parse(text, mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        raise SceneError(f"{where}: {text!r} is not a number or an arithmetic expression") from None
+    if sum(1 for _ in ast.walk(tree)) > EXPR_MAX_NODES:
+        raise SceneError(f"{where}: {text!r}: the expression is too large: at most {EXPR_MAX_NODES} "
+                         "numbers, names and operators")
+    return tree
+
+
+def _evaluate(where: str, text: str, values: dict, tree: ast.Expression | None = None) -> float:
+    """A parameter given as arithmetic of other (numeric) parameters: "0.1 * Gamma2".
+    Numbers (not booleans), parameter names, + - * / and ** with |exponent| <= EXPR_MAX_EXPONENT;
+    every intermediate value must be a finite real number."""
+    def bad(what):
+        return SceneError(f"{where}: {text!r}: {what}")
+
     def ev(node):
         if isinstance(node, ast.Expression):
             return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, bool):
+            raise bad(f"{node.value} is not a number (booleans are not allowed)")
         if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
-            return float(node.value)
-        if isinstance(node, ast.Name):
+            try:
+                r = float(node.value)
+            except OverflowError:
+                raise bad("a number is too large: every value must be finite") from None
+        elif isinstance(node, ast.Name):
             if node.id not in values:
-                raise SceneError(f"{where} = {text!r}: '{node.id}' is not a numeric parameter of this scene")
-            return values[node.id]
-        if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-            return _OPS[type(node.op)](ev(node.left), ev(node.right))
-        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
-            return _OPS[type(node.op)](ev(node.operand))
-        raise SceneError(f"{where} = {text!r}: only numbers, parameter names and + - * / ** are allowed")
-    try:
-        return float(ev(ast.parse(text, mode="eval")))
-    except SyntaxError:
-        raise SceneError(f"{where} = {text!r}: not a number or an arithmetic expression") from None
+                raise bad(f"'{node.id}' is not a numeric parameter of this scene")
+            r = values[node.id]
+        elif isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+            a, b = ev(node.left), ev(node.right)
+            if isinstance(node.op, ast.Pow) and abs(b) > EXPR_MAX_EXPONENT:
+                raise bad(f"exponent {b:g} is out of range: |exponent| must be <= {EXPR_MAX_EXPONENT}")
+            try:
+                r = _OPS[type(node.op)](a, b)
+            except ZeroDivisionError:
+                raise bad("division by zero") from None
+            except OverflowError:
+                raise bad("the value overflows: every value must be finite") from None
+        elif isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
+            r = _OPS[type(node.op)](ev(node.operand))
+        else:
+            raise bad("only numbers, parameter names and + - * / ** are allowed")
+        if isinstance(r, complex):
+            raise bad("not a real number (a negative number to a fractional power)")
+        if not math.isfinite(r):
+            raise bad("the value overflows: every value must be finite")
+        return r
+    return float(ev(tree if tree is not None else _parse_expression(where, text)))
+
+
+def _evaluate_all(expressions: dict, values: dict) -> dict:
+    """Evaluate parameters given as expressions {key: text}, which may refer to numeric
+    parameters (values) and to each other, in dependency order; a cycle is an error naming its keys."""
+    trees = {k: _parse_expression(f"parameters.{k}", t) for k, t in expressions.items()}
+    deps = {k: sorted({n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in expressions})
+            for k, tree in trees.items()}
+    out = {}
+    state: dict[str, int] = {}   # 1: on the current path, 2: evaluated
+
+    def visit(k, path):
+        if state.get(k) == 2:
+            return
+        if state.get(k) == 1:
+            cycle = path[path.index(k):] + [k]
+            raise SceneError(f"parameters.{cycle[0]}: the expressions of "
+                             f"{', '.join('parameters.' + c for c in cycle[:-1])} refer to each other in a "
+                             f"cycle ({' -> '.join(cycle)}): they must resolve to numbers")
+        state[k] = 1
+        for d in deps[k]:
+            visit(d, path + [k])
+        out[k] = _evaluate(f"parameters.{k}", expressions[k], {**values, **out}, trees[k])
+        state[k] = 2
+
+    for k in expressions:
+        visit(k, [])
+    return out
 
 
 def from_resolved(data: dict) -> dict:

@@ -73,3 +73,47 @@ def test_cli_non_finite(tmp_path, item):
     assert not out.exists()
 
 
+# ---- 10: expressions: bounded, errors reported with the key, booleans are not numbers, any order
+
+@pytest.mark.parametrize("expr, what", [
+    ("1/0", "division by zero"), ("(-1)**0.5", "not a real number"), ("10**10**10", "exponent"),
+    ("D*1e400", "finite"), ("1e400", "finite"), ("D**1000", "exponent"), ("1e300*1e300", "finite"), ("1e200**2", "finite"),
+    ("+".join(["1"] * 20000), "too long"), ("-" * 150 + "1", "too large"),
+    ("True", "not a number"), ("False + 1", "not a number"), ("D if D else 1", "only numbers"),
+    ("__import__('os')", "only numbers"), ("nosuch * 2", "not a numeric parameter"),
+])
+def test_bad_expressions(expr, what):
+    msg = refused("cavity", [f"Lambda_d={expr}"], "parameters.Lambda_d")
+    assert what in msg, msg
+
+
+def test_expressions_resolve_in_any_order():
+    # Gamma1 comes before Lambda_d in the file; it refers to Lambda_d, an expression itself
+    s = scene.load("cavity", ["Gamma1=Lambda_d * 2", "Lambda_d=kappa_c * 1e-4"])
+    assert s.parameters["Lambda_d"] == 1e-4 * 1e-4
+    assert s.parameters["Gamma1"] == 2 * 1e-4 * 1e-4
+    s = scene.load("cavity", ["Gamma1=Gamma2 * 2", "Gamma2=Gamma3 * 3", "Gamma3=kappa_c"])
+    assert s.parameters["Gamma1"] == pytest.approx(6e-4, rel=1e-15)
+    assert scene.load("compaction").parameters["Lambda_d"] == pytest.approx(0.1 * 1e-4)
+
+
+@pytest.mark.parametrize("sets, keys", [
+    (["Gamma1=Gamma2", "Gamma2=Gamma1"], ["parameters.Gamma1", "parameters.Gamma2"]),
+    (["Gamma1=Gamma1 * 2"], ["parameters.Gamma1"]),
+    (["Gamma1=Gamma2", "Gamma2=Gamma3", "Gamma3=2 * Gamma1 + kappa_c"],
+     ["parameters.Gamma1", "parameters.Gamma2", "parameters.Gamma3"]),
+])
+def test_expression_cycles(sets, keys):
+    msg = refused("cavity", sets, keys[0])
+    assert "cycle" in msg and all(k in msg for k in keys), msg
+
+
+@serial_only
+@pytest.mark.parametrize("expr", ["D*1e400", "1/0", "(-1)**0.5", "10**10**10", "+".join(["1"] * 20000), "True"])
+def test_cli_bad_expression(tmp_path, expr):
+    out = tmp_path / "out"
+    p = run_cli("run", "cavity", "--set", f"Lambda_d={expr}", "--output", str(out), check=False, timeout=120)
+    one_line_exit_2(p, "parameters.Lambda_d")
+    assert not out.exists()
+
+
