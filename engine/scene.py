@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
 import ast
 import operator
@@ -280,7 +281,78 @@ def load(name_or_path: str | None = None, overrides: list[str] | None = None) ->
     for key, value in sets:
         if key != "preset":
             _apply_set(data, key, value)
-    return validate(data, source=str(path))
+    sc = validate(data, source=str(path))
+    check_memory(sc)
+    return sc
+
+
+#: Memory of a run, fitted to the peak RSS (getrusage ru_maxrss) of 1-rank cavity runs
+#: (three-phase: 5 fields, P1, PETSc LU; 3 steps and the final checkpoint):
+#:     1e3 cells (5e3 unknowns): 154 MiB;  1e5 (5e5): 936 MiB;  1e6 (5e6): 7.75 GiB.
+#: Slope between 1e5 and 1e6: 1630 bytes per unknown; intercept (the interpreter, dolfinx,
+#: PETSc, the JIT-compiled forms): 158 MiB, the same as the 1e3-cell run.
+BYTES_PER_UNKNOWN = 1630
+BASE_BYTES = 158 * 2 ** 20
+
+
+def unknowns(scene) -> int:
+    """Number of unknowns: cells (the product over directions if mesh.cells is a list [nx, ny, ...])
+    x degree^dim x the model's fields."""
+    cells = scene.mesh["cells"]
+    dims = [int(c) for c in cells] if isinstance(cells, (list, tuple)) else [int(cells)]
+    n = 1
+    for c in dims:
+        n *= c
+    return n * int(scene.mesh["degree"]) ** len(dims) * len(MODELS[scene.model].fields)
+
+
+def _memory_terms(scene) -> dict:
+    """Estimated bytes by the key that causes them: {key: (bytes, how)}."""
+    init, n = scene.initial, unknowns(scene)
+    terms = {"mesh.cells": (BYTES_PER_UNKNOWN * n, f"{n:,} unknowns x {BYTES_PER_UNKNOWN} bytes")}
+    if init["spectrum"] == "white":   # the perturbation on its grid: a few float arrays
+        terms["initial.grid"] = (64 * init["grid"], f"initial.grid = {init['grid']:,} points")
+    else:                             # the modes sampled on 20001 points (engine/initial.py)
+        terms["initial.modes"] = (3 * 8 * 20001 * init["modes"], f"initial.modes = {init['modes']:,}")
+    terms["time.outputs"] = (64 * scene.time["outputs"], f"time.outputs = {scene.time['outputs']:,}")
+    return terms
+
+
+def estimate_memory(scene) -> int:
+    """Estimated peak memory of a run of the scene in bytes (all ranks together):
+    BASE_BYTES + BYTES_PER_UNKNOWN x unknowns(scene) + the initial perturbation and output times."""
+    return BASE_BYTES + sum(b for b, _ in _memory_terms(scene).values())
+
+
+def available_memory() -> int:
+    """Memory this machine can give a new process now: MemAvailable of /proc/meminfo, else
+    the free (else all) physical pages."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    for pages in ("SC_AVPHYS_PAGES", "SC_PHYS_PAGES"):
+        try:
+            return os.sysconf(pages) * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError):
+            continue
+    return 2 ** 62
+
+
+def _gib(n: int) -> str:
+    return f"{n / 2 ** 30:.3g} GiB" if n < 2 ** 40 else f"{n / 2 ** 40:.3g} TiB"
+
+
+def check_memory(scene) -> None:
+    """Refuse a scene whose estimated memory exceeds what the machine has available."""
+    est, avail = estimate_memory(scene), available_memory()
+    if est > avail:
+        key, (_, how) = max(_memory_terms(scene).items(), key=lambda kv: kv[1][0])
+        raise SceneError(f"{key}: the run needs an estimated {_gib(est)} ({how}), more than the "
+                         f"{_gib(avail)} available on this machine: use a smaller value")
 
 
 def validate(data: dict, source: str = "<dict>") -> Scene:

@@ -117,3 +117,45 @@ def test_cli_bad_expression(tmp_path, expr):
     assert not out.exists()
 
 
+# ---- 11: memory estimate from the number of unknowns
+
+def test_unknowns_int_and_list():
+    s = scene.load("cavity")
+    assert scene.unknowns(s) == 1000 * 5           # cells x degree^1 x fields (three-phase: 5)
+    s.mesh["cells"], s.mesh["degree"] = [10, 20], 2
+    assert scene.unknowns(s) == 200 * 4 * 5         # cells nx*ny x degree^2 x fields
+    g = scene.load("gas-liquid", ["mesh.cells=300", "mesh.degree=3"])
+    assert scene.unknowns(g) == 300 * 3 * 2
+
+
+def test_estimate_grows_with_unknowns():
+    small, big = scene.load("cavity"), scene.load("cavity", ["mesh.cells=100000"])
+    d = scene.estimate_memory(big) - scene.estimate_memory(small)
+    assert d == (100000 - 1000) * 5 * scene.BYTES_PER_UNKNOWN
+
+
+def test_huge_mesh_refused():
+    msg = refused("cavity", ["mesh.cells=1000000000"], "mesh.cells")
+    assert "estimate" in msg and "available" in msg
+
+
+def test_memory_check_uses_available_memory(monkeypatch):
+    s = scene.load("cavity")
+    monkeypatch.setattr(scene, "available_memory", lambda: scene.estimate_memory(s) - 1)
+    refused("cavity", [], "mesh.cells")
+    monkeypatch.setattr(scene, "available_memory", lambda: 10 ** 18)
+    assert scene.load("cavity", ["mesh.cells=1000000000"]).mesh["cells"] == 10 ** 9
+
+
+def test_available_memory_is_sane():
+    assert 10 ** 8 < scene.available_memory() < 10 ** 15
+
+
+@serial_only
+def test_cli_huge_mesh(tmp_path):
+    out = tmp_path / "out"
+    p = run_cli("run", "cavity", "--set", "mesh.cells=1000000000", "--output", str(out), check=False, timeout=120)
+    one_line_exit_2(p, "mesh.cells")
+    assert not out.exists()
+
+
