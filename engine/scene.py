@@ -138,12 +138,18 @@ def available() -> dict[str, Path]:
 
 
 def resolve_path(name_or_path: str | None) -> Path:
+    """A built-in scene name or a path to a scene file (a regular, existing file)."""
     if name_or_path is None:
         name_or_path = DEFAULT_SCENE
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
+        if p.is_dir():
+            raise SceneError(f"scene: {p} is a directory; give a scene file (.toml) or a built-in scene "
+                             f"name ({', '.join(available())})")
+        if not p.exists():
+            raise SceneError(f"scene: scene file {p} does not exist")
         if not p.is_file():
-            raise SceneError(f"scene file {p} does not exist")
+            raise SceneError(f"scene: {p} is not a regular file; give a scene file (.toml)")
         return p
     scenes = available()
     if name_or_path not in scenes:
@@ -271,6 +277,10 @@ def load(name_or_path: str | None = None, overrides: list[str] | None = None) ->
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise SceneError(f"scene: {path} is not a text (UTF-8) file; give a scene file (.toml)") from None
+    except OSError as e:
+        raise SceneError(f"scene: cannot read {path}: {e.strerror}") from None
     sets = parse_set(overrides or [])
     for key, value in sets:
         if key == "preset":

@@ -3,8 +3,70 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import tempfile
 from pathlib import Path
+
+
+def _init_petsc(petsc_args: list[str]) -> str | None:
+    """Start PETSc with the options after '--'. None if it started; otherwise PETSc's own
+    message as one line (its multi-line error report is captured, not shown)."""
+    import petsc4py
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as cap:
+        saved = os.dup(2)
+        os.dup2(cap.fileno(), 2)
+        try:
+            petsc4py.init([sys.argv[0]] + petsc_args)
+            from petsc4py import PETSc  # noqa: F401  (initialises PETSc if init did not)
+            failure = None
+        except Exception as e:   # petsc4py.PETSc.Error and whatever petsc4py raises for bad arguments
+            failure = e
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        cap.seek(0)
+        said = cap.read().decode(errors="replace")
+    if failure is None:
+        sys.stderr.write(said)   # anything PETSc printed while starting (warnings), as it was
+        return None
+    msg = [ln.split("PETSC ERROR:", 1)[1].strip() for ln in said.splitlines() if "PETSC ERROR:" in ln]
+    body = []
+    for ln in msg[1:]:   # between the "Error Message" banner and the "See ... faq" line
+        if ln.startswith("See ") or ln.startswith("#") or not ln:
+            break
+        body.append(ln)
+    return "PETSc options after '--': " + (": ".join(body) if body else str(failure) or type(failure).__name__)
+
+
+def _petsc_failed(msg: str) -> int:
+    """Report a failed PETSc start (once, from rank 0 of an mpirun); exit status 2."""
+    if os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0")) == "0":
+        print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _check_output_dir(outdir: Path, key: str) -> None:
+    """The output directory exists as a directory or can be created, and is writable;
+    checked without creating it (a probe file in the nearest existing directory)."""
+    from engine.scene import SceneError
+    p = Path(os.path.abspath(outdir))
+    if os.path.lexists(p) and not p.exists():
+        raise SceneError(f"{key}: {outdir} is a dangling symbolic link; give a directory")
+    if p.exists() and not p.is_dir():
+        raise SceneError(f"{key}: {outdir} exists and is not a directory; give a directory")
+    a = p
+    while not a.exists():
+        a = a.parent
+    if not a.is_dir():
+        raise SceneError(f"{key}: {outdir} cannot be created: {a} is not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".porous-pf-probe-", dir=a)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise SceneError(f"{key}: {outdir} is not writable: cannot write in {a} ({e.strerror})") from None
 
 
 def _set_of_runs_options(p, default_output: str) -> None:
@@ -133,6 +195,11 @@ def main(argv=None) -> int:
         from solver import lsa as lsa_cli
         out = args.output or Path("output") / f"lsa-{sc.name}"
         try:
+            _check_output_dir(out, "--output" if args.output else "output directory")
+        except scenes.SceneError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        try:
             if args.phase_plane:
                 lsa_cli.phase_plane(sc, out, args.chi_gs, args.quiet)
             else:
@@ -147,11 +214,14 @@ def main(argv=None) -> int:
         before anything is written; then start PETSc with the options after '--' and run action."""
         try:
             check()
+            if args.output:
+                _check_output_dir(args.output, "--output")
         except scenes.SceneError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
-        import petsc4py
-        petsc4py.init([sys.argv[0]] + petsc_args)
+        failed = _init_petsc(petsc_args)
+        if failed:
+            return _petsc_failed(failed)
         return action()
 
     if args.command == "bench" and args.bench == "extremes":
@@ -211,27 +281,43 @@ def main(argv=None) -> int:
         return 0
 
     # validate everything before importing PETSc or creating any output
+    petsc_started = False
     try:
         if args.restart:
+            # engine.checkpoint imports dolfinx, which starts PETSc: start it first, with the
+            # options after '--' (otherwise they would be ignored on a restart)
+            failed = _init_petsc(petsc_args)
+            if failed:
+                return _petsc_failed(failed)
+            petsc_started = True
             from engine import checkpoint
-            ckpt = checkpoint.locate(args.restart)
-            data = scenes.from_resolved(checkpoint.read_meta(ckpt)["scene"])
+            try:
+                ckpt = checkpoint.locate(args.restart)
+                data = scenes.from_resolved(checkpoint.read_meta(ckpt)["scene"])
+            except FileNotFoundError as e:
+                raise scenes.SceneError(f"--restart: {e}") from None
+            except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+                raise scenes.SceneError(f"--restart: {args.restart} is not a readable checkpoint "
+                                        f"({type(e).__name__}: {e})".replace("\n", " ")) from None
             for key, value in scenes.parse_set(args.set):
                 if key == "preset":
                     raise scenes.SceneError("--preset/--set preset: a restart continues with the checkpoint's "
                                             "mesh and settings; change solver.* keys with --set instead")
                 scenes._apply_set(data, key, value)
             sc = scenes.validate(data, source=f"checkpoint {ckpt}")
+            scenes.check_memory(sc)
             outdir = args.output or ckpt.parent.parent
         else:
             sc = scenes.load(args.scene, args.set)
             outdir = args.output or Path("output") / sc.name
+        _check_output_dir(outdir, "--output" if args.output else "output directory")
     except (scenes.SceneError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 
-    import petsc4py
-    petsc4py.init([sys.argv[0]] + petsc_args)
+    failed = None if petsc_started else _init_petsc(petsc_args)
+    if failed:
+        return _petsc_failed(failed)
     from solver.run import RunFailure, run
     try:
         return run(sc, outdir, restart=args.restart, quiet=args.quiet)

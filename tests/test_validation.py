@@ -159,3 +159,70 @@ def test_cli_huge_mesh(tmp_path):
     assert not out.exists()
 
 
+# ---- 12: paths and PETSc arguments
+
+def test_scene_path_is_a_directory(tmp_path):
+    msg = refused(str(tmp_path), [], "is a directory")
+    assert str(tmp_path) in msg
+
+
+def test_scene_file_not_text(tmp_path):
+    (tmp_path / "bin.toml").write_bytes(b"\xff\xfe\x00binary")
+    refused(str(tmp_path / "bin.toml"), [], "bin.toml")
+
+
+@serial_only
+def test_cli_scene_is_directory(tmp_path):
+    p = run_cli("run", str(tmp_path), "--output", str(tmp_path / "out"), check=False, timeout=120)
+    one_line_exit_2(p, "is a directory")
+    assert not (tmp_path / "out").exists()
+
+
+@serial_only
+@pytest.mark.parametrize("where", ["under-a-file", "is-a-file", "read-only"])
+def test_cli_unwritable_output(tmp_path, where):
+    (tmp_path / "f").write_text("x")
+    out = {"under-a-file": tmp_path / "f" / "out", "is-a-file": tmp_path / "f",
+           "read-only": "/sys/porous-pf-out"}[where]
+    p = run_cli("run", "gas-liquid", "--set", "mesh.cells=50", "--output", str(out), check=False, timeout=120)
+    one_line_exit_2(p, "--output")
+    assert (tmp_path / "f").read_text() == "x"
+
+
+@serial_only
+@pytest.mark.parametrize("petsc", [["-options_file", "/etc/passwd"], ["-options_file", "/nonexistent/opts"]])
+def test_cli_bad_petsc_arguments(tmp_path, petsc):
+    out = tmp_path / "out"
+    p = run_cli("run", "gas-liquid", "--set", "mesh.cells=50", "--output", str(out), "--", *petsc,
+                check=False, timeout=120)
+    one_line_exit_2(p, "PETSc")
+    assert petsc[1] in p.stderr
+    assert not out.exists()
+
+
+@serial_only
+def test_cli_petsc_arguments_on_run_and_restart(tmp_path):
+    # good options still reach PETSc, on a run and on a restart (which imports dolfinx early)
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    p = run_cli("run", "gas-liquid", "--set", "mesh.cells=50", "--set", "time.t_end=1e-4", "--quiet",
+                "--output", str(a), "--", "-ts_monitor", timeout=300)
+    assert (a / "summary.json").is_file() and "TS dt" in p.stdout
+    p = run_cli("run", "--restart", str(a), "--set", "time.t_end=1.05e-4", "--quiet", "--output", str(b),
+                "--", "-ts_monitor", timeout=300)
+    assert (b / "summary.json").is_file() and "TS dt" in p.stdout
+    p = run_cli("run", "--restart", str(a), "--output", str(c), "--", "-options_file", "/etc/passwd",
+                check=False, timeout=300)
+    one_line_exit_2(p, "PETSc")
+    assert not c.exists()
+
+
+@serial_only
+@pytest.mark.parametrize("what", ["missing", "garbage"])
+def test_cli_restart_not_a_checkpoint(tmp_path, what):
+    ck = tmp_path / "ck"
+    if what == "garbage":
+        (ck / "state.bp").mkdir(parents=True)
+        (ck / "meta.json").write_text("{not json")
+    p = run_cli("run", "--restart", str(ck), "--output", str(tmp_path / "out"), check=False, timeout=300)
+    one_line_exit_2(p, "--restart")
+    assert not (tmp_path / "out").exists()
