@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
 import ast
 import operator
@@ -147,12 +148,18 @@ def available() -> dict[str, Path]:
 
 
 def resolve_path(name_or_path: str | None) -> Path:
+    """A built-in scene name or a path to a scene file (a regular, existing file)."""
     if name_or_path is None:
         name_or_path = DEFAULT_SCENE
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
+        if p.is_dir():
+            raise SceneError(f"scene: {p} is a directory; give a scene file (.toml) or a built-in scene "
+                             f"name ({', '.join(available())})")
+        if not p.exists():
+            raise SceneError(f"scene: scene file {p} does not exist")
         if not p.is_file():
-            raise SceneError(f"scene file {p} does not exist")
+            raise SceneError(f"scene: {p} is not a regular file; give a scene file (.toml)")
         return p
     scenes = available()
     if name_or_path not in scenes:
@@ -194,6 +201,15 @@ def _apply_set(data: dict, key: str, value):
                          f"or a parameter name: {', '.join(PARAMETERS)})")
 
 
+def _finite_or_raise(where: str, value) -> None:
+    """Every float of a scene is finite: no key accepts inf or nan (lists: every element)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SceneError(f"{where}: {value!r} is not allowed: must be a finite number")
+    if isinstance(value, list):
+        for i, x in enumerate(value):
+            _finite_or_raise(f"{where}[{i}]", x)
+
+
 def _coerce(where: str, typ, value):
     if isinstance(typ, tuple):   # one of several types (e.g. an int or a list of ints)
         if any(isinstance(value, t) and not (t is int and isinstance(value, bool)) for t in typ):
@@ -201,9 +217,13 @@ def _coerce(where: str, typ, value):
         raise SceneError(f"{where}: expected {' or '.join(t.__name__ for t in typ)}, got "
                          f"{type(value).__name__} ({value!r})")
     if typ is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise SceneError(f"{where}: {value} is too large: must be a finite number") from None
     if typ is float and isinstance(value, float) or isinstance(value, typ) and not (
             typ is int and isinstance(value, bool)):
+        _finite_or_raise(where, value)
         return value
     raise SceneError(f"{where}: expected {typ.__name__}, got {type(value).__name__} ({value!r})")
 
@@ -213,6 +233,16 @@ def _check(where, check, value):
         ok, allowed = check
         if not ok(value):
             raise SceneError(f"{where} = {value!r} is out of range: must be {allowed}")
+
+
+_NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.")
+
+
+def _check_name(name: str) -> None:
+    """The scene name is the default output directory output/<name>: a plain name only."""
+    if not name or name in (".", "..") or len(name) > 100 or not set(name) <= _NAME_CHARS:
+        raise SceneError(f"name: {name!r} is not a plain name: must be 1 to 100 letters, digits, '-', '_' "
+                         "or '.' (no path separators), not '.' or '..'")
 
 
 #: what a preset may change: numerics, never physics
@@ -262,6 +292,10 @@ def load(name_or_path: str | None = None, overrides: list[str] | None = None) ->
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise SceneError(f"scene: {path} is not a text (UTF-8) file; give a scene file (.toml)") from None
+    except OSError as e:
+        raise SceneError(f"scene: cannot read {path}: {e.strerror}") from None
     sets = parse_set(overrides or [])
     for key, value in sets:
         if key == "preset":
@@ -272,7 +306,78 @@ def load(name_or_path: str | None = None, overrides: list[str] | None = None) ->
     for key, value in sets:
         if key != "preset":
             _apply_set(data, key, value)
-    return validate(data, source=str(path))
+    sc = validate(data, source=str(path))
+    check_memory(sc)
+    return sc
+
+
+#: Memory of a run, fitted to the peak RSS (getrusage ru_maxrss) of 1-rank cavity runs
+#: (three-phase: 5 fields, P1, PETSc LU; 3 steps and the final checkpoint):
+#:     1e3 cells (5e3 unknowns): 154 MiB;  1e5 (5e5): 936 MiB;  1e6 (5e6): 7.75 GiB.
+#: Slope between 1e5 and 1e6: 1630 bytes per unknown; intercept (the interpreter, dolfinx,
+#: PETSc, the JIT-compiled forms): 158 MiB, the same as the 1e3-cell run.
+BYTES_PER_UNKNOWN = 1630
+BASE_BYTES = 158 * 2 ** 20
+
+
+def unknowns(scene) -> int:
+    """Number of unknowns: cells (the product over directions if mesh.cells is a list [nx, ny, ...])
+    x degree^dim x the model's fields."""
+    dims = meshes.cells(scene.mesh)     # an int is the number of cells in every direction
+    n = 1
+    for c in dims:
+        n *= c
+    return n * int(scene.mesh["degree"]) ** len(dims) * len(MODELS[scene.model].fields)
+
+
+def _memory_terms(scene) -> dict:
+    """Estimated bytes by the key that causes them: {key: (bytes, how)}."""
+    init, n = scene.initial, unknowns(scene)
+    terms = {"mesh.cells": (BYTES_PER_UNKNOWN * n, f"{n:,} unknowns x {BYTES_PER_UNKNOWN} bytes")}
+    if init["spectrum"] == "white":   # the perturbation on its grid: a few float arrays
+        n_axes = len(init["axes"] or range(meshes.dim(scene.mesh)))
+        terms["initial.grid"] = (64 * init["grid"] ** n_axes, f"initial.grid = {init['grid']:,} points per direction")
+    else:                             # the modes sampled on 20001 points (engine/initial.py)
+        terms["initial.modes"] = (3 * 8 * 20001 * init["modes"], f"initial.modes = {init['modes']:,}")
+    terms["time.outputs"] = (64 * scene.time["outputs"], f"time.outputs = {scene.time['outputs']:,}")
+    return terms
+
+
+def estimate_memory(scene) -> int:
+    """Estimated peak memory of a run of the scene in bytes (all ranks together):
+    BASE_BYTES + BYTES_PER_UNKNOWN x unknowns(scene) + the initial perturbation and output times."""
+    return BASE_BYTES + sum(b for b, _ in _memory_terms(scene).values())
+
+
+def available_memory() -> int:
+    """Memory this machine can give a new process now: MemAvailable of /proc/meminfo, else
+    the free (else all) physical pages."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    for pages in ("SC_AVPHYS_PAGES", "SC_PHYS_PAGES"):
+        try:
+            return os.sysconf(pages) * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError):
+            continue
+    return 2 ** 62
+
+
+def _gib(n: int) -> str:
+    return f"{n / 2 ** 30:.3g} GiB" if n < 2 ** 40 else f"{n / 2 ** 40:.3g} TiB"
+
+
+def check_memory(scene) -> None:
+    """Refuse a scene whose estimated memory exceeds what the machine has available."""
+    est, avail = estimate_memory(scene), available_memory()
+    if est > avail:
+        key, (_, how) = max(_memory_terms(scene).items(), key=lambda kv: kv[1][0])
+        raise SceneError(f"{key}: the run needs an estimated {_gib(est)} ({how}), more than the "
+                         f"{_gib(avail)} available on this machine: use a smaller value")
 
 
 def validate(data: dict, source: str = "<dict>") -> Scene:
@@ -289,6 +394,7 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
             out[key] = copy.deepcopy(default)
         else:
             out[key] = _coerce(key, typ, data[key])
+    _check_name(out["name"])
     _check_presets(out["presets"])
     if out["preset"] != "default" and out["preset"] not in out["presets"]:
         raise SceneError(f"preset = {out['preset']!r}: this scene defines {', '.join(['default', *out['presets']])}")
@@ -341,8 +447,7 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
             expressions[key] = params[key]
         else:
             resolved[key] = _coerce(where, float, params[key])
-    for key, text in expressions.items():   # e.g. Lambda_d = "0.1 * Gamma2"
-        resolved[key] = _evaluate(f"parameters.{key}", text, resolved)
+    resolved.update(_evaluate_all(expressions, resolved))   # e.g. Lambda_d = "0.1 * Gamma2"
     for key in model.parameters:
         _check(f"parameters.{key}", PARAMETERS[key][0], resolved[key])
     out["parameters"] = {k: resolved[k] for k in model.parameters}
@@ -362,27 +467,92 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
         ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
 
+#: bounds of a parameter expression: its length, its number of syntax nodes, |exponent| of **
+EXPR_MAX_CHARS, EXPR_MAX_NODES, EXPR_MAX_EXPONENT = 200, 100, 100
 
-def _evaluate(where: str, text: str, values: dict) -> float:
-    """A parameter given as arithmetic of other (numeric) parameters: "0.1 * Gamma2"."""
+
+def _parse_expression(where: str, text: str) -> ast.Expression:
+    if len(text) > EXPR_MAX_CHARS:
+        raise SceneError(f"{where}: the expression is too long ({len(text)} characters): at most {EXPR_MAX_CHARS}")
+    try:
+        tree = ast.parse(text, mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        raise SceneError(f"{where}: {text!r} is not a number or an arithmetic expression") from None
+    if sum(1 for _ in ast.walk(tree)) > EXPR_MAX_NODES:
+        raise SceneError(f"{where}: {text!r}: the expression is too large: at most {EXPR_MAX_NODES} "
+                         "numbers, names and operators")
+    return tree
+
+
+def _evaluate(where: str, text: str, values: dict, tree: ast.Expression | None = None) -> float:
+    """A parameter given as arithmetic of other (numeric) parameters: "0.1 * Gamma2".
+    Numbers (not booleans), parameter names, + - * / and ** with |exponent| <= EXPR_MAX_EXPONENT;
+    every intermediate value must be a finite real number."""
+    def bad(what):
+        return SceneError(f"{where}: {text!r}: {what}")
+
     def ev(node):
         if isinstance(node, ast.Expression):
             return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, bool):
+            raise bad(f"{node.value} is not a number (booleans are not allowed)")
         if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
-            return float(node.value)
-        if isinstance(node, ast.Name):
+            try:
+                r = float(node.value)
+            except OverflowError:
+                raise bad("a number is too large: every value must be finite") from None
+        elif isinstance(node, ast.Name):
             if node.id not in values:
-                raise SceneError(f"{where} = {text!r}: '{node.id}' is not a numeric parameter of this scene")
-            return values[node.id]
-        if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-            return _OPS[type(node.op)](ev(node.left), ev(node.right))
-        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
-            return _OPS[type(node.op)](ev(node.operand))
-        raise SceneError(f"{where} = {text!r}: only numbers, parameter names and + - * / ** are allowed")
-    try:
-        return float(ev(ast.parse(text, mode="eval")))
-    except SyntaxError:
-        raise SceneError(f"{where} = {text!r}: not a number or an arithmetic expression") from None
+                raise bad(f"'{node.id}' is not a numeric parameter of this scene")
+            r = values[node.id]
+        elif isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+            a, b = ev(node.left), ev(node.right)
+            if isinstance(node.op, ast.Pow) and abs(b) > EXPR_MAX_EXPONENT:
+                raise bad(f"exponent {b:g} is out of range: |exponent| must be <= {EXPR_MAX_EXPONENT}")
+            try:
+                r = _OPS[type(node.op)](a, b)
+            except ZeroDivisionError:
+                raise bad("division by zero") from None
+            except OverflowError:
+                raise bad("the value overflows: every value must be finite") from None
+        elif isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
+            r = _OPS[type(node.op)](ev(node.operand))
+        else:
+            raise bad("only numbers, parameter names and + - * / ** are allowed")
+        if isinstance(r, complex):
+            raise bad("not a real number (a negative number to a fractional power)")
+        if not math.isfinite(r):
+            raise bad("the value overflows: every value must be finite")
+        return r
+    return float(ev(tree if tree is not None else _parse_expression(where, text)))
+
+
+def _evaluate_all(expressions: dict, values: dict) -> dict:
+    """Evaluate parameters given as expressions {key: text}, which may refer to numeric
+    parameters (values) and to each other, in dependency order; a cycle is an error naming its keys."""
+    trees = {k: _parse_expression(f"parameters.{k}", t) for k, t in expressions.items()}
+    deps = {k: sorted({n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in expressions})
+            for k, tree in trees.items()}
+    out = {}
+    state: dict[str, int] = {}   # 1: on the current path, 2: evaluated
+
+    def visit(k, path):
+        if state.get(k) == 2:
+            return
+        if state.get(k) == 1:
+            cycle = path[path.index(k):] + [k]
+            raise SceneError(f"parameters.{cycle[0]}: the expressions of "
+                             f"{', '.join('parameters.' + c for c in cycle[:-1])} refer to each other in a "
+                             f"cycle ({' -> '.join(cycle)}): they must resolve to numbers")
+        state[k] = 1
+        for d in deps[k]:
+            visit(d, path + [k])
+        out[k] = _evaluate(f"parameters.{k}", expressions[k], {**values, **out}, trees[k])
+        state[k] = 2
+
+    for k in expressions:
+        visit(k, [])
+    return out
 
 
 def from_resolved(data: dict) -> dict:
