@@ -71,8 +71,12 @@ def create(cfg: dict, comm=MPI.COMM_WORLD):
 
 def bounding_box(mesh) -> list[list[float]]:
     x = mesh.geometry.x[:, : mesh.geometry.dim]
-    lo = mesh.comm.allreduce(x.min(axis=0) if x.size else np.full(mesh.geometry.dim, np.inf), op=MPI.MIN)
-    hi = mesh.comm.allreduce(x.max(axis=0) if x.size else np.full(mesh.geometry.dim, -np.inf), op=MPI.MAX)
+    gd = mesh.geometry.dim
+    lo_loc = x.min(axis=0) if x.size else np.full(gd, np.inf)
+    hi_loc = x.max(axis=0) if x.size else np.full(gd, -np.inf)
+    lo, hi = np.empty(gd), np.empty(gd)
+    mesh.comm.Allreduce(np.ascontiguousarray(lo_loc, dtype=float), lo, op=MPI.MIN)
+    mesh.comm.Allreduce(np.ascontiguousarray(hi_loc, dtype=float), hi, op=MPI.MAX)
     return [[float(a), float(b)] for a, b in zip(lo, hi)]
 
 

@@ -37,18 +37,13 @@ DEFAULT_OPTIONS = {
 }
 
 #: solver.linear = "fieldsplit": GMRES preconditioned by PCFIELDSPLIT over the model's blocks
-#: (multiplicative: transport = volume fractions and potentials by LU, then damage by Jacobi)
+#: (the model's fieldsplit_options say how each block is solved)
 FIELDSPLIT_OPTIONS = {
     "ksp_type": "gmres",
     "ksp_rtol": 1e-11,
     "ksp_atol": 1e-14,
     "ksp_max_it": 200,
     "pc_type": "fieldsplit",
-    "pc_fieldsplit_type": "multiplicative",
-    "fieldsplit_transport_ksp_type": "preonly",
-    "fieldsplit_transport_pc_type": "lu",
-    "fieldsplit_damage_ksp_type": "preonly",
-    "fieldsplit_damage_pc_type": "jacobi",
 }
 
 PREFIX = ""
@@ -86,11 +81,13 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         options["ts_bdf_order"] = s["order"]
     if s["linear"] == "fieldsplit":
         options.update(FIELDSPLIT_OPTIONS)
-        if comm.size == 1:
-            options["fieldsplit_transport_pc_factor_mat_solver_type"] = "petsc"
-        else:
-            options["fieldsplit_transport_pc_factor_mat_solver_type"] = "mumps"
-            options["fieldsplit_transport_mat_mumps_icntl_14"] = 100
+        options.update(problem.model.fieldsplit_options)
+        for name in problem.model.splits or {}:   # blocks solved by LU: as the monolithic default
+            if options.get(f"fieldsplit_{name}_pc_type") == "lu":
+                one = comm.size == 1 and problem.mesh.topology.dim == 1
+                options[f"fieldsplit_{name}_pc_factor_mat_solver_type"] = "petsc" if one else "mumps"
+                if not one:
+                    options[f"fieldsplit_{name}_mat_mumps_icntl_14"] = 100
     options.update(s["petsc"])
     db = PETSc.Options()
     chosen = db.getString(PREFIX + "pc_type") if db.hasName(PREFIX + "pc_type") and \
@@ -131,6 +128,11 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         dofs = dofs[dofs < n]
         r[dofs] = 0.0
         a[dofs] = -np.inf
+    # periodic images (slave dofs) are copies of their masters, not unknowns: out of the norm too
+    slaves = np.asarray(problem.mpc.slaves, dtype=np.int64)
+    slaves = slaves[slaves < n]
+    r[slaves] = 0.0
+    a[slaves] = -np.inf
     ts.setTolerances(rtol=rtol, atol=atol)
     ts.setFromOptions()
     set_fieldsplits(problem, ts.getSNES().getKSP().getPC())

@@ -23,9 +23,42 @@ LABELS = {"phi_g": r"$\phi_g$", "phi_l": r"$\phi_l$", "phi_s": r"$\phi_s$", "phi
           "d": r"$d$", "sigma_xx": r"$\sigma'_{xx}$", "nu_g": r"$\nu_g$", "nu_l": r"$\nu_l$"}
 
 
+def _triangles(cells: np.ndarray) -> np.ndarray:
+    """Triangles of a triangle or quadrilateral mesh (XDMF stores a quad's nodes counter-clockwise)."""
+    if cells.shape[1] == 3:
+        return cells
+    return np.concatenate([cells[:, [0, 1, 2]], cells[:, [0, 2, 3]]])
+
+
+def fields2d(outdir: Path, names=None, times=None, max_frames: int = 4) -> Path:
+    """A 2D run's fields at up to max_frames output times (columns), one field per row."""
+    outdir = Path(outdir)
+    names = names or [n for n in fields.names(outdir) if not n.startswith("nu_") and n not in ("mu", "phi_l")]
+    t, x, _, cells = fields.read(outdir, names[0], with_cells=True)
+    idx = np.unique(np.linspace(0, len(t) - 1, min(max_frames, len(t))).round().astype(int)) \
+        if times is None else [int(np.argmin(abs(t - s))) for s in times]
+    tri = _triangles(cells)
+    fig, axes = plt.subplots(len(names), len(idx), figsize=(3.2 * len(idx), 3.0 * len(names)), squeeze=False)
+    for row, name in zip(axes, names):
+        _, _, v = fields.read(outdir, name)
+        lo, hi = float(v.min()), float(v.max())
+        for ax, i in zip(row, idx):
+            im = ax.tripcolor(x[:, 0], x[:, 1], tri, v[i], shading="gouraud", vmin=lo, vmax=hi, cmap="RdBu_r")
+            ax.set_aspect("equal"), ax.set_xticks([]), ax.set_yticks([])
+            ax.set_title(f"{LABELS.get(name, name)}, t = {t[i]:.3g}", fontsize=9)
+        fig.colorbar(im, ax=row.tolist(), shrink=0.8)
+    s = records.read_summary(outdir)
+    fig.suptitle(f"{s['scene'] if s else ''} ({outdir.name})")
+    fig.savefig(outdir / "fields.png", dpi=110)
+    plt.close(fig)
+    return outdir / "fields.png"
+
+
 def profiles(outdir: Path, names=None, times=None, max_curves: int = 8) -> Path:
     outdir = Path(outdir)
     names = names or [n for n in fields.names(outdir) if not n.startswith("nu_")]
+    if fields.read(outdir, names[0])[1].ndim == 2:
+        return fields2d(outdir, names, times)
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.2 * len(names)), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names):
         t, x, v = fields.read(outdir, name)
@@ -57,7 +90,7 @@ def energy(outdir: Path) -> Path | None:
     ax[0].set_xlabel("t"), ax[0].set_ylabel("free energy E")
     if mets and "domains" in mets[0]:
         ax[1].semilogx([m["t"] for m in mets], [m["domains"] for m in mets], "o-")
-        ax[1].set_xlabel("t"), ax[1].set_ylabel("gas-rich domains")
+        ax[1].set_xlabel("t"), ax[1].set_ylabel("domains")
     return _save(fig, Path(outdir) / "energy.png")
 
 

@@ -96,7 +96,7 @@ def test_strip_reproduces_1d(tmp_path_factory):
     growth = np.max(np.abs(v1[-1] - v1[-1].mean())) / np.max(np.abs(v1[0] - v1[0].mean()))
     print(f"strip vs 1D: max |phi_g| difference {err:.2e} at t = 0.01 (perturbation grew {growth:.1f} x)")
     assert growth > 3                      # the dynamics is not trivial
-    assert err < 1e-4                      # to the time tolerance (1e-6 per step, accumulated)
+    assert err < 1e-6                      # the same discrete system up to round-off and the error norm
     s1, s2 = records.read_summary(f"{base}/1d"), records.read_summary(f"{base}/2d")
     E1, E2 = s1["free_energy"][-1][1], s2["free_energy"][-1][1] / 0.005    # energy per unit strip width
     assert abs(E1 - E2) < 1e-6 * abs(E1)
@@ -104,10 +104,10 @@ def test_strip_reproduces_1d(tmp_path_factory):
 
 
 # --- invariants, partitions, restarts: small gas-liquid-2d and pfhub-1b runs -----------------
-SMALL2D = ["gas-liquid-2d", "--set", "mesh.cells=[32, 32]", "--set", "initial.grid=32", "--set", "Gamma1=2e-3",
-           "--set", "time.t_end=0.004", "--set", "time.outputs=4", "--set", "solver.rtol=1e-5",
-           "--set", "solver.atol=1e-5", "--quiet"]
-WALLS = ["pfhub-1b", "--preset", "fast", "--set", "mesh.cells=[40, 40]", "--set", "time.t_end=60",
+SMALL2D = ["gas-liquid-2d", "--set", "mesh.cells=[24, 24]", "--set", "initial.grid=24", "--set", "Gamma1=2e-3",
+           "--set", "time.t_end=0.002", "--set", "time.outputs=4", "--set", "solver.rtol=1e-5",
+           "--set", "solver.atol=1e-5", "--set", "solver.dt0=1e-6", "--quiet"]
+WALLS = ["pfhub-1b", "--preset", "fast", "--set", "mesh.cells=[24, 24]", "--set", "time.t_end=60",
          "--set", "time.output_times=[20, 60]", "--set", "solver.rtol=1e-5", "--set", "solver.atol=1e-5", "--quiet"]
 
 
@@ -160,13 +160,12 @@ def test_2d_periodic_images_agree(runs2d):
 
 @serial_only
 def test_2d_kill9_restart_on_other_ranks(runs2d, tmp_path):
-    args = [a if a != "time.t_end=0.004" else "time.t_end=0.004" for a in SMALL2D] + \
-        ["--set", "checkpoint.every_steps=10"]
+    args = SMALL2D + ["--set", "checkpoint.every_steps=10"]
     out = tmp_path / "killed"
     rc = kill_after_checkpoint(args, out, min_step=20, ranks=2)
     assert rc == -signal.SIGKILL
     meta = records.read_meta(checkpoint.locate(out))
-    assert 0 < meta["t"] < 0.004
+    assert 0 < meta["t"] < 0.002
     run_cli("run", "--restart", str(out), "--quiet")                   # 2 ranks -> 1
     s = summary(out)
     assert s["status"] == "completed" and s["ranks"] == 1

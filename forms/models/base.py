@@ -51,6 +51,7 @@ class Model:
     compared_metrics: Sequence[tuple] = ()     # (metric, "count" | "relative" | "absolute")
     ensemble_figure: str | None = None         # plot of several runs of this model (solver.plot)
     analyses: Sequence[str] = ()               # commands that apply to this model, e.g. "lsa"
+    fieldsplit_options: Mapping = field(default_factory=dict)   # PETSc options of solver.linear = "fieldsplit"
     mesh_defaults: Mapping = field(default_factory=dict)
 
     def forms(self, u, u_t, v, p, terms=None, potentials="derived") -> Forms:

@@ -82,10 +82,16 @@ def metrics(snap, scene):
     return out
 
 
+#: solver.linear = "fieldsplit": multiplicative, transport (fractions and potentials) by LU, then
+#: damage by Jacobi (its block is diagonal: lumped)
+FIELDSPLIT = {"pc_fieldsplit_type": "multiplicative",
+              "fieldsplit_transport_ksp_type": "preonly", "fieldsplit_transport_pc_type": "lu",
+              "fieldsplit_damage_ksp_type": "preonly", "fieldsplit_damage_pc_type": "jacobi"}
+
 MODEL = Model(
     name="liquid-solid", fields=("phi", "nu_l", "d"), algebraic=("nu_l", "d"),
     terms=("elastic", "damage", "interface"),
     parameters=("phi0", "Theta", "D", "varsigma", "Gamma2", "kappa_c", "Lambda_d", "Q0"),
     build=build, initial=initial, metrics=metrics, dims=(1,),
-    splits={"transport": ("phi", "nu_l"), "damage": ("d",)}, bounds={"d": (0.0, 1.0)},
+    splits={"transport": ("phi", "nu_l"), "damage": ("d",)}, bounds={"d": (0.0, 1.0)}, fieldsplit_options=FIELDSPLIT,
     columns=("delta", "phi_at_1", "rms_sharp_interface", "d_max"), ensemble_figure="compaction")

@@ -75,12 +75,18 @@ def metrics(snap, scene):
 PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
               "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d")
 
+#: solver.linear = "fieldsplit": multiplicative, transport (fractions and potentials) by LU, then
+#: damage by Jacobi (its block is diagonal: lumped)
+FIELDSPLIT = {"pc_fieldsplit_type": "multiplicative",
+              "fieldsplit_transport_ksp_type": "preonly", "fieldsplit_transport_pc_type": "lu",
+              "fieldsplit_damage_ksp_type": "preonly", "fieldsplit_damage_pc_type": "jacobi"}
+
 MODEL = Model(
     name="three-phase", fields=("phi_g", "phi", "nu_g", "nu_l", "d"), algebraic=("nu_g", "nu_l", "d"),
     terms=("mix", "elastic", "damage", "interface"), parameters=PARAMETERS,
     build=build, initial=initial, metrics=metrics, dims=(1,), periodic_only=True,
     potentials=("derived", "as-printed"),
-    splits={"transport": ("phi_g", "phi", "nu_g", "nu_l"), "damage": ("d",)}, bounds={"d": (0.0, 1.0)},
+    splits={"transport": ("phi_g", "phi", "nu_g", "nu_l"), "damage": ("d",)}, bounds={"d": (0.0, 1.0)}, fieldsplit_options=FIELDSPLIT,
     columns=("cavities", "cavity_width_mean", "packing_phi_s", "phi_g_max", "d_max"),
     compared_fields=("phi_g", "phi_s"),
     compared_metrics=(("cavities", "count"), ("cavity_width_mean", "relative"), ("packing_phi_s", "absolute")),
