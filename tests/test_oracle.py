@@ -19,6 +19,19 @@ The same-N difference FE(N) - O_N is much smaller than FE(N) - R (the two scheme
 their leading truncation error: P1 with vertex quadrature is the 3-point stencil); it is
 not asserted, since a legitimate change of the FE quadrature would change it.
 
+Planted bugs (one at a time in forms/, then reverted; all caught):
+    liquid flux -(phi - phi_g) nu_l' -> -phi nu_l'        cavity x2 (match, order)
+    gas-liquid mobility Mr phi_g (1 - phi_g) -> Mr phi_g   gas-liquid (match, order)
+    three-phase gas flux without Mr                        cavity x2
+    sign of the Gamma3 cross (Korteweg/capillary) term     cavity x2
+    sign of the cross term of mu_g' = (1 - phi_g) nu_g' - phi_l nu_l'   cavity x2
+    damage energy kappa_c d^2/4 -> d^2/2                   cavity x2, compaction
+    Eulerian d_x instead of d_X = J d_x (ERRATA 7)         cavity x2, compaction (6-40 x tol)
+    sign of the printed-Pi_l correction (ERRATA 1 option)  cavity as-printed only
+    no inflow Q0 at the ends (natural flux term dropped)   compaction
+    g(d) = (1 - d)^2 + Theta (the (1 - Theta) factor lost, a 1e-4 effect): only the
+        order tests of the cavity (1.2-1.5 instead of 2), not the tolerances.
+
 Slow?  None: the four fixtures take about 5-15 s each (3 FE runs + the oracle), the file
 about 40 s on the 2-core box.  Run: run/env python3 -m pytest -q tests/test_oracle.py;
 print the difference tables with run/env env PPF_ORACLE_REPORT=1 python3 -m pytest -s ...
@@ -196,7 +209,8 @@ def gas_liquid(tmp_path_factory):
     for N in NS:
         out = base / f"N{N}"
         run_cli("run", "gas-liquid", "--quiet", "--output", str(out), *_sets(p), "--set", f"mesh.cells={N}",
-                "--set", 'initial.spectrum="modes"', *[a for k, v in ini.items() for a in ("--set", f"initial.{k}={v}")],
+                "--set", 'initial.spectrum="modes"',
+                *[a for k, v in ini.items() for a in ("--set", f"initial.{k}={v}")],
                 "--set", f"time.t_end={GAS_LIQUID_TIMES[-1]}",
                 "--set", f"time.output_times={list(GAS_LIQUID_TIMES[:-1])}", *fe_numerics(N))
         x, data = read_fe(out, ("phi_g",), N)
@@ -256,8 +270,8 @@ OBSERVED_100 = {
 }
 #: margin over the observed differences: room for a legitimate change of the FE
 #: discretisation (quadrature, mass lumping) that changes its error constant, none for a
-#: change of the equations, whose effect does not shrink with h (every planted bug below
-#: exceeded the N = 400 tolerance, 3/16 of the N = 100 difference, by far).
+#: change of the equations, whose effect does not shrink with h (the planted bugs listed in
+#: the module docstring exceeded the N = 400 tolerance by factors 6 to 13000).
 TOL_FACTOR = 3.0
 MIN_ORDER = 1.7            # observed 1.9 .. 2.1 in both norms
 
