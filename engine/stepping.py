@@ -98,7 +98,7 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     if chosen != "lu":   # the direct-solver defaults would be unused (and reported) otherwise
         options.pop("pc_factor_mat_solver_type", None)
         options.pop("pc_factor_mat_ordering_type", None)
-    if options.get("pc_factor_mat_solver_type") != "mumps" and s["linear"] == "direct":
+    if options.get("pc_factor_mat_solver_type") != "mumps":
         options.pop("mat_mumps_icntl_14", None)
     _set_options(options, PREFIX)
 

@@ -159,10 +159,14 @@ def test_2d_periodic_images_agree(runs2d):
 
 
 @serial_only
-def test_2d_kill9_restart_on_other_ranks(runs2d, tmp_path):
-    args = SMALL2D + ["--set", "checkpoint.every_steps=10"]
+def test_2d_kill9_restart_on_other_ranks(tmp_path):
+    # tight time tolerance: the spinodal growth amplifies the restart's new BDF history
+    # (max difference 2.2e-3, 1.6e-3, 2.2e-6 at rtol 1e-5, 1e-6, 1e-7), so only a tight run tells a
+    # correct restart from a wrong one
+    args = [a.replace("1e-5", "1e-7") for a in SMALL2D] + ["--set", "checkpoint.every_steps=10"]
+    run_cli("run", *args, "--output", str(tmp_path / "reference"))
     out = tmp_path / "killed"
-    rc = kill_after_checkpoint(args, out, min_step=20, ranks=2)
+    rc = kill_after_checkpoint(args, out, min_step=100, ranks=2)
     assert rc == -signal.SIGKILL
     meta = records.read_meta(checkpoint.locate(out))
     assert 0 < meta["t"] < 0.002
@@ -170,11 +174,11 @@ def test_2d_kill9_restart_on_other_ranks(runs2d, tmp_path):
     s = summary(out)
     assert s["status"] == "completed" and s["ranks"] == 1
     assert abs(s["conserved"]["relative_drift"]["gas"]) < 1e-12
-    _, _, v_ref = fields.read(runs2d / "periodic-1", "phi_g")
+    _, _, v_ref = fields.read(tmp_path / "reference", "phi_g")
     t, _, v = fields.read(out, "phi_g")
     err = np.max(np.abs(v[-1] - v_ref[-1]))
     print(f"2D restart 2 -> 1 rank: max |phi_g - reference| = {err:.2e}")
-    assert err < 1e-3          # a new BDF history: agreement to the time tolerance
-    # the free-energy history survives the kill (it is in the checkpoint)
+    assert err < 1e-4
+    # the free-energy history survives the kill (it is carried in the checkpoint)
     E = np.array(s["free_energy"])
-    assert np.all(np.diff(E[:, 0]) > 0) and len(E) >= s["steps"]
+    assert np.all(np.diff(E[:, 0]) > 0) and len(E) == s["steps"] + 1
