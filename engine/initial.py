@@ -66,12 +66,9 @@ def perturbation(initial: dict, box, comm=MPI.COMM_WORLD, periodic=(True,)):
         L = np.array([box[a][1] - box[a][0] for a in axes])
         lo = np.array([box[a][0] for a in axes])
         return lambda x: amp * np.cos(2 * np.pi * ((x[axes].T - lo) / L) @ n + initial["phase"])
-    if spectrum == "pfhub1":
-        def eta(x):
-            X, Y = x[0], x[1]
-            return amp * (np.cos(0.105 * X) * np.cos(0.11 * Y) + (np.cos(0.13 * X) * np.cos(0.087 * Y)) ** 2
-                          + np.cos(0.025 * X - 0.15 * Y) * np.cos(0.07 * X - 0.02 * Y))
-        return eta
+    if spectrum == "pfhub1":   # the benchmark's cosines, amplitude its epsilon (analysis.pfhub)
+        from analysis.pfhub import initial_c
+        return lambda x: initial_c(x[0], x[1], c0=0.0, epsilon=amp)
     per = [periodic[a] for a in axes]
     data = _draw(initial, len(axes), comm, per)
     if len(axes) == 1:

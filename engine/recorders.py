@@ -5,6 +5,7 @@ carries it and a restart continues it."""
 from __future__ import annotations
 
 import csv
+import resource
 import time
 from pathlib import Path
 
@@ -162,6 +163,7 @@ class Summary:
         start = ex["start_totals"]
         drift = {k: (totals[k] - start[k]) / max(abs(start[k]), 1e-300) for k in totals}
         now = time.perf_counter()
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # MiB (Linux: KiB)
         data = dict(self.header)
         data.update({
             "status": status or "running", "reason": state.reason if status else None,
@@ -175,6 +177,9 @@ class Summary:
             "last_checkpoint": ex.get("last_checkpoint"),
             "bounds_min": ex.get("bounds_min", {}),   # minimum over the nodes and the accepted steps
             "bound_rejections": ex.get("bound_rejections", 0),   # steps retried because they left the bounds
+            # peak resident memory of this segment: the largest rank's and all ranks' together
+            "peak_memory_mib": {"max_rank": state.comm.allreduce(rss, op=MPI.MAX),
+                                "total": state.comm.allreduce(rss, op=MPI.SUM)},
         })
         records.write_summary(self.outdir, data, state.comm)
         return data

@@ -567,8 +567,7 @@ def from_resolved(data: dict) -> dict:
 def _check_cross(s: dict, model) -> None:
     mesh, time, init, p = s["mesh"], s["time"], s["initial"], s["parameters"]
     if s["solver"]["linear"] == "fieldsplit" and not model.splits:
-        raise SceneError(f"solver.linear = 'fieldsplit': model '{model.name}' has no block split "
-                         "(the three-phase and liquid-solid models have transport | damage)")
+        raise SceneError(f"solver.linear = 'fieldsplit': model '{model.name}' has no block split")
     _check_mesh(mesh, model)
     if not time["t_end"] > time["t0"]:
         raise SceneError(f"time.t_end = {time['t_end']!r}: the time span ends before it starts "

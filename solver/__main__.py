@@ -121,11 +121,20 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("sweep", nargs="?", default="deformability", help="built-in sweep name or TOML file")
     _set_of_runs_options(sw, "output/<sweep name>")
 
-    st = sub.add_parser("study", help="studies: cavity-size",
+    st = sub.add_parser("study", help="studies: cavity-size, pfhub",
                         description="cavity-size: for each D an ensemble of seeded cavity runs (one per rank at "
                                     "a time, resumable), their final cavity count, width and spacing against "
-                                    "the LSA's pi/k*; writes cavity_size.csv/.json/.png.")
-    st.add_argument("study", choices=["cavity-size"])
+                                    "the LSA's pi/k*; writes cavity_size.csv/.json/.png. pfhub: PFHub benchmark "
+                                    "1a/1b at --cells meshes and --tols time tolerances to --t-end, the free "
+                                    "energy at t = 1e2 ... against the uploads of other codes; writes "
+                                    "pfhub_<variant>.csv/.json/.png.")
+    st.add_argument("study", choices=["cavity-size", "pfhub"])
+    st.add_argument("--variant", choices=["1a", "1b"], default="1a", help="pfhub: the benchmark variant")
+    st.add_argument("--cells", type=int, nargs="+", default=[100, 200, 400],
+                    help="pfhub: cells per side of the meshes (first time tolerance)")
+    st.add_argument("--tols", type=float, nargs="+", default=[1e-4, 1e-5, 1e-6],
+                    help="pfhub: time tolerances (the further ones on the middle mesh)")
+    st.add_argument("--t-end", type=float, default=1e3, help="pfhub: end time of every member")
     st.add_argument("--D", type=float, nargs="+", default=[1.1, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0])
     st.add_argument("--members", type=int, default=50, help="seeds per D (default 50, as in the paper)")
     _set_of_runs_options(st, "output/cavity-size")
@@ -255,6 +264,11 @@ def main(argv=None) -> int:
 
     if args.command in ("study", "sweep"):
         from solver import studies
+        if args.command == "study" and args.study == "pfhub":
+            from solver import pfhub
+            return checked_then(lambda: pfhub.members(args.variant, args.cells, args.tols, args.t_end, args.set),
+                                lambda: pfhub.study(args.variant, args.cells, args.tols, args.t_end, args.set,
+                                                    args.output, args.ranks_per_run, args.quiet))
         if args.command == "study":
             return checked_then(lambda: scenes.load("cavity", args.set), lambda: studies.cavity_size(
                 args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet))

@@ -1,4 +1,5 @@
-"""PCFIELDSPLIT on the model's blocks (transport | damage) gives the same run as the direct solver."""
+"""PCFIELDSPLIT on the model's blocks gives the same run as the direct solver: transport | damage
+(cavity), and the Schur complement on the potential (gas-liquid)."""
 import numpy as np
 
 from conftest import run_cli, serial_only, summary
@@ -25,6 +26,12 @@ def test_fieldsplit_equals_direct(tmp_path):
             assert np.abs(a - b).max() < 1e-6, (ranks, name, np.abs(a - b).max())
 
 
-def test_fieldsplit_needs_a_block_split():
-    p = run_cli("run", "gas-liquid", *FS, "--quiet", check=False)
-    assert p.returncode == 2 and "solver.linear" in p.stderr and "no block split" in p.stderr
+def test_schur_fieldsplit_equals_direct(tmp_path):
+    args = ["run", "gas-liquid", "--set", "mesh.cells=200", "--set", "initial.grid=200", "--set", "Gamma1=1e-3",
+            "--set", "time.t_end=0.005", "--quiet"]
+    run_cli(*args, "--output", str(tmp_path / "lu"))
+    run_cli(*args, *FS, "--output", str(tmp_path / "fs"), ranks=2)
+    assert summary(tmp_path / "fs")["linear_iterations"] > summary(tmp_path / "fs")["newton_iterations"]
+    _, _, a = fields.read(tmp_path / "lu", "phi_g")
+    _, _, b = fields.read(tmp_path / "fs", "phi_g")
+    assert np.abs(a - b).max() < 1e-6, np.abs(a - b).max()

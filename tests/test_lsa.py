@@ -62,8 +62,8 @@ def test_pde_single_mode_grows_at_lsa_rate(n):
     s_k, vec = float(w[i].real), V[:, i].real / np.abs(V[:, i].real).max()
     eps = 1e-6
     g0, f0 = p["S0"] * p["phi0"], p["phi0"] - abs(p["phi_star"])
-    interpolate_fields(pb, {"phi_g": lambda x: g0 + eps * vec[0] * np.cos(k * x),
-                            "phi": lambda x: f0 + eps * (vec[0] + vec[1]) * np.cos(k * x)})
+    interpolate_fields(pb, {"phi_g": lambda x: g0 + eps * vec[0] * np.cos(k * x[0]),
+                            "phi": lambda x: f0 + eps * (vec[0] + vec[1]) * np.cos(k * x[0])})
     pb.solve_algebraic()
     T = 2.0 / abs(s_k)
     x = pb.create_vector()

@@ -35,9 +35,13 @@ def test_partition_independent_initial_condition():
     """The seeded perturbation does not depend on the number of ranks or the mesh."""
     from engine.initial import perturbation
     sc = scene.load("gas-liquid", SMALL)
-    eta = perturbation(sc.initial, sc.mesh["domain"], MPI.COMM_WORLD, True)
+    eta = perturbation(sc.initial, [sc.mesh["domain"]], MPI.COMM_WORLD, [True])
+
+    def at(x):
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        return eta(np.vstack([x, 0 * x, 0 * x]))
     x = np.linspace(0, 1, 7)
-    ref = MPI.COMM_WORLD.bcast(eta(x), root=0)
-    np.testing.assert_array_equal(eta(x), ref)
-    assert np.max(np.abs(eta(np.linspace(0, 1, 5001)))) <= sc.initial["amplitude"] * (1 + 1e-12)
-    assert abs(eta(0.0) - eta(1.0)) < 1e-15  # periodic
+    ref = MPI.COMM_WORLD.bcast(at(x), root=0)
+    np.testing.assert_array_equal(at(x), ref)
+    assert np.max(np.abs(at(np.linspace(0, 1, 5001)))) <= sc.initial["amplitude"] * (1 + 1e-12)
+    assert abs(at(0.0) - at(1.0))[0] < 1e-15  # periodic

@@ -10,6 +10,18 @@ from typing import Callable, Mapping, Sequence
 import ufl
 
 
+def schur_on_potential(fraction: str, potential: str) -> dict:
+    """PETSc options of solver.linear = "fieldsplit" for a Cahn-Hilliard pair (fraction, potential):
+    GMRES on a full Schur factorisation that eliminates the fraction. Its block is the lumped
+    mass times the TS shift (diagonal), so "selfp" builds the exact Schur complement
+    S = M_L + A_mu,c diag(A_c,c)^-1 A_c,mu (a biharmonic-like operator), solved by BoomerAMG."""
+    return {"pc_fieldsplit_type": "schur", "pc_fieldsplit_schur_fact_type": "full",
+            "pc_fieldsplit_schur_precondition": "selfp",
+            f"fieldsplit_{fraction}_ksp_type": "preonly", f"fieldsplit_{fraction}_pc_type": "jacobi",
+            f"fieldsplit_{potential}_ksp_type": "preonly", f"fieldsplit_{potential}_pc_type": "hypre",
+            f"fieldsplit_{potential}_pc_hypre_type": "boomeramg"}
+
+
 @dataclass(frozen=True)
 class Forms:
     """What a model hands to the solver: UFL forms and expressions, nothing else."""

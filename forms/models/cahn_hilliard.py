@@ -11,7 +11,7 @@ import ufl
 from analysis.snapshot import count_regions, extrema
 from forms import energy
 from forms.gradient_flow import dxg, lumped, weak_derivative
-from forms.models.base import Forms, Model
+from forms.models.base import Forms, Model, schur_on_potential
 from forms.rigid import rigid_state
 
 
@@ -38,18 +38,9 @@ def metrics(snap, scene):
     return {"domains": count_regions(snap, "c", scene.metrics["threshold"]), **extrema(snap, ("c",))}
 
 
-#: solver.linear = "fieldsplit": Schur complement on mu. The (c, c) block is the lumped mass times the
-#: TS shift (diagonal), so "selfp" builds the exact Schur complement
-#: S = M_L + A_mu,c diag(A_c,c)^-1 A_c,mu (a biharmonic-like operator) and AMG works on it.
-FIELDSPLIT = {"pc_fieldsplit_type": "schur", "pc_fieldsplit_schur_fact_type": "full",
-              "pc_fieldsplit_schur_precondition": "selfp",
-              "fieldsplit_c_ksp_type": "preonly", "fieldsplit_c_pc_type": "jacobi",
-              "fieldsplit_mu_ksp_type": "preonly", "fieldsplit_mu_pc_type": "hypre",
-              "fieldsplit_mu_pc_hypre_type": "boomeramg"}
-
 MODEL = Model(
     name="cahn-hilliard", fields=("c", "mu"), algebraic=("mu",),
     terms=("polynomial", "interface"), parameters=("rho_s", "c_alpha", "c_beta", "kappa", "M"),
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3), initial_keys=("c",),
-    splits={"c": ("c",), "mu": ("mu",)}, fieldsplit_options=FIELDSPLIT,
+    splits={"c": ("c",), "mu": ("mu",)}, fieldsplit_options=schur_on_potential("c", "mu"),
     columns=("domains", "c_min", "c_max"), compared_fields=("c",), compared_metrics=(("domains", "count"),))

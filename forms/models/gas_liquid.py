@@ -6,7 +6,7 @@ import ufl
 from analysis.snapshot import count_regions, extrema
 from forms import energy
 from forms.gradient_flow import dxg, lumped, weak_derivative
-from forms.models.base import Forms, Model
+from forms.models.base import Forms, Model, schur_on_potential
 from forms.rigid import rigid_state
 
 
@@ -42,5 +42,6 @@ MODEL = Model(
     name="gas-liquid", fields=("phi_g", "nu_g"), algebraic=("nu_g",),
     terms=("mix", "interface"), parameters=("Mr", "chi_gl", "Gamma1", "Gamma2", "Gamma3"),
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3), periodic_only=True,
-    initial_keys=("phi_g",), columns=("domains", "phi_g_min", "phi_g_max"),
+    initial_keys=("phi_g",), splits={"phi_g": ("phi_g",), "nu_g": ("nu_g",)},
+    fieldsplit_options=schur_on_potential("phi_g", "nu_g"), columns=("domains", "phi_g_min", "phi_g_max"),
     compared_fields=("phi_g",), compared_metrics=(("domains", "count"), ("phi_g_max", "absolute")))
