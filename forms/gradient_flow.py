@@ -52,6 +52,14 @@ def weak_derivative(f, var, grad_var, v):
     return ufl.diff(f, var) * v * lumped(v) + ufl.inner(ufl.diff(f, grad_var), ufl.grad(v)) * dxg(v)
 
 
+def discrete_energy(f, f_local, v):
+    """The free energy the discrete scheme dissipates: its local part f_local (f with every gradient
+    set to zero) by the nodal rule, the rest (the gradient terms) by the Gauss rule, as in the
+    weak forms. Integrating f with one rule instead is a different functional, which on coarse
+    meshes can rise while the scheme's energy falls."""
+    return f_local * lumped(v) + (f - f_local) * dxg(v)
+
+
 def exchange_potentials(f, variables, tests):
     """Weak forms nu_a v_a - delta E/delta phi_a [v_a] for (nu_a, (Pa, Ga), v_a) triples."""
     return sum(nu * v * lumped(v) - weak_derivative(f, P, G, v) for nu, (P, G), v in zip(*variables, tests))

@@ -10,7 +10,7 @@ import ufl
 
 from analysis.snapshot import count_regions, extrema
 from forms import energy
-from forms.gradient_flow import dxg, lumped, weak_derivative
+from forms.gradient_flow import discrete_energy, dxg, lumped, weak_derivative
 from forms.models.base import Forms, Model, schur_on_potential
 from forms.rigid import rigid_state
 
@@ -24,7 +24,8 @@ def build(u, u_t, v, p, terms):
     f = energy.psi(s, {**p, "Gamma1": p["kappa"]}, terms)
     residual = u_t[0] * q * lumped(q) + p["M"] * ufl.inner(ufl.grad(mu), ufl.grad(q)) * dxg(q) \
         + mu * w * lumped(w) - weak_derivative(f, C, G, w)
-    return Forms(residual=residual, energy=f * ufl.dx, totals={"c": c * ufl.dx},
+    f_local = energy.psi(rigid_state(C, 0, 0, 0), {**p, "Gamma1": p["kappa"]}, terms)
+    return Forms(residual=residual, energy=discrete_energy(f, f_local, q), totals={"c": c * ufl.dx},
                  outputs={"c": c, "mu": mu}, positive={})
 
 

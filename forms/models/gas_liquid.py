@@ -5,7 +5,7 @@ import ufl
 
 from analysis.snapshot import count_regions, extrema
 from forms import energy
-from forms.gradient_flow import dxg, lumped, weak_derivative
+from forms.gradient_flow import discrete_energy, dxg, lumped, weak_derivative
 from forms.models.base import Forms, Model, schur_on_potential
 from forms.rigid import rigid_state
 
@@ -21,7 +21,8 @@ def build(u, u_t, v, p, terms):
     mobility = p["Mr"] * phi_g * (1 - phi_g)
     residual = u_t[0] * q * lumped(q) + mobility * ufl.inner(ufl.grad(nu_g), ufl.grad(q)) * dxg(q) \
         + nu_g * w * lumped(w) - weak_derivative(f, Pg, Gg, w)
-    return Forms(residual=residual, energy=f * ufl.dx,
+    f_local = energy.psi(rigid_state(Pg, 1 - Pg, 0, 0), p, terms)
+    return Forms(residual=residual, energy=discrete_energy(f, f_local, q),
                  totals={"gas": phi_g * ufl.dx},
                  outputs={"phi_g": phi_g, "phi_l": 1 - phi_g, "nu_g": nu_g},
                  positive={"phi_g": phi_g, "phi_l": 1 - phi_g})

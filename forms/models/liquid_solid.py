@@ -9,7 +9,7 @@ import ufl
 
 from analysis.snapshot import extrema
 from forms import energy
-from forms.gradient_flow import dxg, exchange_potentials, flux_potentials, weak_derivative, lumped
+from forms.gradient_flow import discrete_energy, dxg, exchange_potentials, flux_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
 from forms.uniaxial import effective_stress, uniaxial_state
 
@@ -33,7 +33,9 @@ def build(u, u_t, v, p, terms):
     residual = u_t[0] * r * lumped(r) - inner((Q0 * phi - Q0) * e_x + (1 - phi) * w_l, grad(r)) * dxg(r) \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (vl,)) \
         + weak_derivative(f, D, Gd, e)
-    return Forms(residual=residual, energy=f * ufl.dx,
+    s0 = uniaxial_state(0, Pl, 0, 0, D, 0, p, solid=True)
+    f_local = energy.psi(s0, p, terms) / s0.J
+    return Forms(residual=residual, energy=discrete_energy(f, f_local, r),
                  totals={"solid": (1 - phi) * ufl.dx},
                  outputs={"phi": phi, "phi_s": 1 - phi, "d": d, "sigma_xx": effective_stress(phi, d, p),
                           "nu_l": nu_l},

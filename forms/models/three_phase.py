@@ -7,7 +7,7 @@ import ufl
 
 from analysis.snapshot import extrema, run_widths, runs
 from forms import energy
-from forms.gradient_flow import (dxg, exchange_potentials, flux_potentials, lumped, printed_Pi_l_correction,
+from forms.gradient_flow import (discrete_energy, dxg, exchange_potentials, flux_potentials, lumped, printed_Pi_l_correction,
                                  relative_fluxes, weak_derivative)
 from forms.models.base import Forms, Model
 from forms.uniaxial import effective_stress, uniaxial_state
@@ -35,7 +35,9 @@ def build(u, u_t, v, p, terms, potentials="derived"):
         + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (vg, vl)) \
         + weak_derivative(f, D, Gd, e)
     phi_s = 1 - phi
-    return Forms(residual=residual, energy=f * ufl.dx,
+    s0 = uniaxial_state(Pg, Pl, 0, 0, D, 0, p, solid=True)
+    f_local = energy.psi(s0, p, terms) / s0.J
+    return Forms(residual=residual, energy=discrete_energy(f, f_local, q),
                  totals={"gas": phi_g * ufl.dx, "solid": phi_s * ufl.dx},
                  outputs={"phi_g": phi_g, "phi": phi, "phi_l": phi_l, "phi_s": phi_s, "d": d,
                           "sigma_xx": effective_stress(phi, d, p), "nu_g": nu_g, "nu_l": nu_l},
