@@ -57,14 +57,12 @@ class Model:
     potentials: Sequence[str] = ("derived",)   # variants of the potentials this model offers
     splits: Mapping[str, Sequence[str]] | None = None   # named blocks for PCFIELDSPLIT
     bounds: Mapping[str, tuple] = field(default_factory=dict)   # admissible range of a field, e.g. d in [0, 1]
-    initial_keys: Sequence[str] = ()           # [initial] keys this model reads (besides the perturbation)
     columns: Sequence[str] = ()                # metrics shown in sweep tables
     compared_fields: Sequence[str] = ()        # fields the work-precision bench compares in L2
     compared_metrics: Sequence[tuple] = ()     # (metric, "count" | "relative" | "absolute")
     ensemble_figure: str | None = None         # plot of several runs of this model (solver.plot)
     analyses: Sequence[str] = ()               # commands that apply to this model, e.g. "lsa"
     fieldsplit_options: Mapping = field(default_factory=dict)   # PETSc options of solver.linear = "fieldsplit"
-    mesh_defaults: Mapping = field(default_factory=dict)
 
     def forms(self, u, u_t, v, p, terms=None, potentials="derived") -> Forms:
         if potentials not in self.potentials:

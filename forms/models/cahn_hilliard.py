@@ -42,6 +42,6 @@ def metrics(snap, scene):
 MODEL = Model(
     name="cahn-hilliard", fields=("c", "mu"), algebraic=("mu",),
     terms=("polynomial", "interface"), parameters=("rho_s", "c_alpha", "c_beta", "kappa", "M"),
-    build=build, initial=initial, metrics=metrics, dims=(1, 2, 3), initial_keys=("c",),
+    build=build, initial=initial, metrics=metrics, dims=(1, 2, 3),
     splits={"c": ("c",), "mu": ("mu",)}, fieldsplit_options=schur_on_potential("c", "mu"),
     columns=("domains", "c_min", "c_max"), compared_fields=("c",), compared_metrics=(("domains", "count"),))

@@ -43,6 +43,6 @@ MODEL = Model(
     name="gas-liquid", fields=("phi_g", "nu_g"), algebraic=("nu_g",),
     terms=("mix", "interface"), parameters=("Mr", "chi_gl", "Gamma1", "Gamma2", "Gamma3"),
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3), periodic_only=True,
-    initial_keys=("phi_g",), splits={"phi_g": ("phi_g",), "nu_g": ("nu_g",)},
+    splits={"phi_g": ("phi_g",), "nu_g": ("nu_g",)},
     fieldsplit_options=schur_on_potential("phi_g", "nu_g"), columns=("domains", "phi_g_min", "phi_g_max"),
     compared_fields=("phi_g",), compared_metrics=(("domains", "count"), ("phi_g_max", "absolute")))
