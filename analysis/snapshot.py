@@ -24,8 +24,15 @@ class Snapshot:
         return self.x.shape[1]
 
     def profile(self, name):
-        """(x, values) in 1D."""
-        return self.x[:, 0], self.values[name]
+        """(x, values): in 1D the field; in 2D/3D its mean over the nodes of each x (a strip or a
+        box with flow along x), sorted by x."""
+        if self.dim == 1:
+            return self.x[:, 0], self.values[name]
+        scale = max(hi - lo for lo, hi in self.domain)
+        key = np.round(self.x[:, 0] / scale, 10)
+        xs, inverse = np.unique(key, return_inverse=True)
+        mean = np.bincount(inverse, weights=self.values[name]) / np.bincount(inverse)
+        return xs * scale, mean
 
 
 # --- 1D: runs of a mask along a (periodic) line -----------------------------------

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import basix.ufl
 import dolfinx
+import dolfinx.fem.petsc
 import dolfinx_mpc
 import numpy as np
 import ufl
@@ -43,6 +44,7 @@ class Problem:
     energy: dolfinx.fem.Form
     totals: dict
     sub_maps: list                          # per field: dofs of W owned+ghost
+    bcs: list = field(default_factory=list)  # the model's homogeneous Dirichlet conditions (on W)
     outputs: dict = field(default_factory=dict)   # name -> (Function, Expression)
     positivity: dict = field(default_factory=dict)  # name -> (Function, Expression), must stay > 0
     assemblies: dict = field(default_factory=lambda: {"residual": 0, "jacobian": 0})
@@ -62,7 +64,12 @@ class Problem:
         return dolfinx.la.create_petsc_vector(im, self.V.dofmap.index_map_bs)
 
     def create_matrix(self) -> PETSc.Mat:
-        return dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=[], diagval=1.0)
+        return dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=self.bcs, diagval=1.0)
+
+    def _dirichlet_rows(self, F: PETSc.Vec, x: PETSc.Vec) -> None:
+        """Rows of Dirichlet dofs: F = x - 0 (the Jacobian has a unit diagonal there)."""
+        if self.bcs:
+            dolfinx.fem.petsc.set_bc(F, self.bcs, x, -1.0)
 
     def solve_algebraic(self) -> int:
         """Solve the algebraic equations (potentials, damage) for the algebraic fields, the
@@ -83,14 +90,21 @@ class Problem:
     def _make_algebraic_solver(self):
         model, W = self.model, self.W
         v = ufl.TestFunction(W)
-        keep = ufl.as_vector([v[i] if f in model.algebraic else 0 for i, f in enumerate(model.fields)])
+        dim = self.mesh.topology.dim
+        comps, k = [], 0
+        for f in model.fields:      # components of v, those of the evolving fields set to 0
+            n = model.components(f, dim)
+            comps += [v[k + c] if f in model.algebraic else 0 for c in range(n)]
+            k += n
+        keep = ufl.as_vector(comps) if len(comps) > 1 else comps[0]
         self.u0 = dolfinx.fem.Function(self.V)
-        hold = sum((self.u[i] - self.u0[i]) * v[i] * ufl.dx
+        us, u0s, vs = ufl.split(self.u), ufl.split(self.u0), ufl.split(v)
+        hold = sum(ufl.inner(us[i] - u0s[i], vs[i]) * ufl.dx
                    for i, f in enumerate(model.fields) if f not in model.algebraic)
         R = ufl.replace(self.forms.residual, {v: keep}) + hold
         Rf = dolfinx.fem.form(R)
         Jf = dolfinx.fem.form(ufl.derivative(R, self.u, ufl.TrialFunction(W)))
-        F, A = self.create_vector(), dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=[], diagval=1.0)
+        F, A = self.create_vector(), dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0)
 
         def fun(snes, x, F):
             self.set_state(x)
@@ -98,10 +112,11 @@ class Problem:
                 f.set(0.0)
             dolfinx_mpc.assemble_vector(Rf, self.mpc, b=F)
             F.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            self._dirichlet_rows(F, x)
 
         def jacf(snes, x, J, P):
             self.set_state(x)
-            dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=[], diagval=1.0, A=P)
+            dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0, A=P)
 
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix("algebraic_")
@@ -155,6 +170,7 @@ class Problem:
             f_local.set(0.0)
         dolfinx_mpc.assemble_vector(self.residual, self.mpc, b=F)
         F.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self._dirichlet_rows(F, x)
         self.assemblies["residual"] += 1
 
     def ijacobian(self, ts, t, x, xdot, a, A, P):
@@ -162,7 +178,7 @@ class Problem:
         self.set_state(xdot, self.u_t)
         self.shift.value = a
         self.time.value = t
-        dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=[], diagval=1.0, A=P)
+        dolfinx_mpc.assemble_matrix(self.jacobian, self.mpc, bcs=self.bcs, diagval=1.0, A=P)
         if A != P:
             A.assemble()
         self.assemblies["jacobian"] += 1
@@ -200,15 +216,26 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
         raise ValueError(f"model '{model.name}' is set in {' or '.join(f'{d}D' for d in model.dims)}, "
                          f"not on a {mesh.topology.dim}D mesh")
     degree = scene.mesh["degree"]
-    # nodes at the Gauss-Lobatto points (equispaced for degree <= 2), where forms.uniaxial.lumped integrates
+    # nodes at the Gauss-Lobatto points (equispaced for degree <= 2), where forms.gradient_flow.lumped integrates
     el = basix.ufl.element("Lagrange", mesh.basix_cell(), degree, basix.LagrangeVariant.gll_warped)
-    W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element([el] * len(model.fields)))
+    elements = []
+    for name in model.fields:
+        shape, offset = model.elements.get(name, ("scalar", 0))
+        elements.append(basix.ufl.element("Lagrange", mesh.basix_cell(), degree + offset,
+                                          basix.LagrangeVariant.gll_warped,
+                                          shape=(mesh.geometry.dim,) if shape == "vector" else None))
+    W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(elements))
+    flags = meshes.periodic(scene.mesh)
+    tags = meshes.facet_tags(mesh) if (model.dirichlet or model.boundary) else None
+    bcs = dirichlet_conditions(model, W, tags, flags)
 
     mpc = dolfinx_mpc.MultiPointConstraint(W)
-    relation = meshes.periodic_relation(mesh, meshes.periodic(scene.mesh))
+    relation = meshes.periodic_relation(mesh, flags)
     if relation is not None:
-        for i in range(len(model.fields)):
-            mpc.create_periodic_constraint_geometrical(W.sub(i), *relation, [])
+        for i, name in enumerate(model.fields):
+            n = model.components(name, mesh.topology.dim)
+            for sub in ([W.sub(i)] if n == 1 else [W.sub(i).sub(c) for c in range(n)]):
+                mpc.create_periodic_constraint_geometrical(sub, *relation, bcs)
     mpc.finalize()
     V = mpc.function_space
 
@@ -218,8 +245,9 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     constants = {k: dolfinx.fem.Constant(mesh, PETSc.ScalarType(v)) for k, v in scene.parameters.items()}
 
     time = dolfinx.fem.Constant(mesh, PETSc.ScalarType(scene.time["t0"]))
+    ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags) if tags is not None else None
     forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), constants,
-                        terms=scene.energy_terms, potentials=scene.potentials)
+                        terms=scene.energy_terms, potentials=scene.potentials, ds=ds)
     if source is not None:
         forms = dataclasses.replace(forms, residual=forms.residual + source(ufl.TestFunctions(W), constants, time))
     du = ufl.TrialFunction(W)
@@ -232,7 +260,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
         residual=dolfinx.fem.form(forms.residual), jacobian=dolfinx.fem.form(jac),
         energy=dolfinx.fem.form(forms.energy),
         totals={k: dolfinx.fem.form(f) for k, f in forms.totals.items()},
-        sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps])
+        sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps], bcs=bcs)
 
     V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))    # outputs at the vertices (XDMF)
     for name, expr in forms.outputs.items():
@@ -243,3 +271,24 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
         fn = dolfinx.fem.Function(Vk, name=name)
         problem.positivity[name] = (fn, dolfinx.fem.Expression(expr, Vk.element.interpolation_points()))
     return problem
+
+
+def dirichlet_conditions(model: Model, W, tags, periodic_flags) -> list:
+    """The model's homogeneous Dirichlet conditions on the tagged faces of W's mesh."""
+    mesh = W.mesh
+    fdim, gdim = mesh.topology.dim - 1, mesh.geometry.dim
+    bcs = []
+    for name, component, faces in model.dirichlet:
+        i = model.fields.index(name)
+        n = model.components(name, gdim)
+        comps = range(n) if component is None else [component]
+        facets = np.concatenate([tags.find(meshes.TAGS[f]) for f in faces
+                                 if meshes.FACES[f][0] < gdim and not periodic_flags[meshes.FACES[f][0]]]
+                                + [np.zeros(0, dtype=np.int32)]).astype(np.int32)
+        for c in comps:
+            if c >= n:
+                continue
+            sub = W.sub(i) if n == 1 else W.sub(i).sub(c)
+            dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, facets)
+            bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0), dofs, sub))
+    return bcs

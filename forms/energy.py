@@ -32,7 +32,9 @@ class State:
 
     phi_g, phi_l, phi_s: true volume fractions (phi_g + phi_l + phi_s = 1).
     grad_phi_g, grad_phi_l: their Eulerian gradients (vectors).
-    F: deformation gradient (3x3); stretches: its principal stretches.
+    F: deformation gradient (3x3); stretches: its principal stretches, or None: then the
+    tension/compression split is taken from the principal values of C (the in-plane right
+    Cauchy-Green tensor, n x n, the out-of-plane stretches being 1).
     d, grad0_d: damage and its Lagrangian gradient.
     """
 
@@ -45,6 +47,7 @@ class State:
     stretches: Sequence[ufl.core.expr.Expr]
     d: ufl.core.expr.Expr
     grad0_d: ufl.core.expr.Expr
+    C: ufl.core.expr.Expr | None = None
 
     @property
     def J(self):
@@ -77,13 +80,67 @@ def degradation(d, p: Mapping):
     return (1 - p["Theta"]) * (1 - d) ** 2 + p["Theta"]
 
 
-def strain_energy(stretches, J, p: Mapping):
-    """Neo-Hookean W_el in principal stretches (appendix Solid Mechanics), scaled by E_mix.
-
-    G/E_mix = 1/D and K/E_mix = varsigma/D.
-    """
-    shear = sum(lam**2 - 1 - 2 * ufl.ln(lam) for lam in stretches)
+def strain_energy(shear, J, p: Mapping):
+    """Neo-Hookean W_el (appendix Solid Mechanics) from its shear part, the sum of
+    lambda_i^2 - 1 - 2 log lambda_i, and J, scaled by E_mix: G/E_mix = 1/D, K/E_mix = varsigma/D."""
     return (shear + p["varsigma"] * ufl.ln(J) ** 2) / (2 * p["D"])
+
+
+def _h(c):
+    """lambda^2 - 1 - 2 log lambda (the shear part of W_el per principal stretch) with c = lambda^2."""
+    return c - 1 - ufl.ln(c)
+
+
+def shear_split(C):
+    """(S+, S-): the sums of h(c_i) over the principal values c_i of C above 1 and below 1
+    (Tang et al. split of the shear part of W_el, appendix Solid Mechanics, on lambda_i^2 = c_i).
+
+    Written without the eigenvalues where they may coincide: when all c_i lie on one side of 1
+    the sum over them is tr C - n - log det C, a smooth invariant. The eigenvalues are needed
+    only where they straddle 1, and there the one that is alone on its side is a simple
+    eigenvalue (distinct from the others). h(c) ~ (c - 1)^2/2 near 1, so the split is C^1
+    across every switch (one c_i = 1): Newton sees a continuous derivative.
+    n = 2: closed form; the sign of det(C - I) tells whether the two straddle 1.
+    n = 3: the signs of the invariants of A = C - I (Descartes' rule for a real-rooted cubic)
+    tell how many c_i lie above 1; the lone one is the largest or the smallest eigenvalue from
+    the trigonometric formula, its arccos argument kept inside (-1, 1) by 1e-12 (a change of
+    the lone eigenvalue of order 1e-6 of the deviator where the other two coincide)."""
+    n = ufl.shape(C)[0]
+    A = C - ufl.Identity(n)
+    whole = ufl.tr(C) - n - ufl.ln(ufl.det(C))
+    zero = ufl.as_ufl(0.0)
+    if n == 1:
+        up = ufl.gt(A[0, 0], 0)
+        return ufl.conditional(up, whole, zero), ufl.conditional(up, zero, whole)
+    if n == 2:
+        root = ufl.sqrt((C[0, 0] - C[1, 1]) ** 2 + 4 * C[0, 1] ** 2 + 1e-300)
+        c_hi, c_lo = (ufl.tr(C) + root) / 2, (ufl.tr(C) - root) / 2
+        straddle = ufl.lt(ufl.det(A), 0)
+        up = ufl.gt(ufl.tr(A), 0)
+        plus = ufl.conditional(straddle, _h(c_hi), ufl.conditional(up, whole, zero))
+        minus = ufl.conditional(straddle, _h(c_lo), ufl.conditional(up, zero, whole))
+        return plus, minus
+    if n != 3:
+        raise ValueError(f"no principal split for a {n} x {n} tensor")
+    I1, I3 = ufl.tr(A), ufl.det(A)
+    I2 = (ufl.tr(A) ** 2 - ufl.tr(A * A)) / 2
+    all_up = ufl.And(ufl.ge(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.ge(I3, 0)))
+    all_down = ufl.And(ufl.le(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.le(I3, 0)))
+    q = ufl.tr(C) / 3
+    dev = C - q * ufl.Identity(3)
+    pp = ufl.sqrt(ufl.tr(dev * dev) / 6 + 1e-300)
+    r = ufl.det(dev / pp) / 2
+    r = ufl.max_value(ufl.min_value(r, 1 - 1e-12), -1 + 1e-12)
+    angle = ufl.acos(r) / 3
+    c_max = q + 2 * pp * ufl.cos(angle)
+    c_min = q + 2 * pp * ufl.cos(angle + 2 * ufl.pi / 3)
+    two_up = ufl.lt(I3, 0)          # mixed with det(A) < 0: two above 1, the smallest below
+    h_min, h_max = _h(c_min), _h(c_max)
+    plus = ufl.conditional(all_up, whole, ufl.conditional(all_down, zero,
+                           ufl.conditional(two_up, whole - h_min, h_max)))
+    minus = ufl.conditional(all_up, zero, ufl.conditional(all_down, whole,
+                            ufl.conditional(two_up, h_min, whole - h_max)))
+    return plus, minus
 
 
 def _plus(x):
@@ -98,9 +155,12 @@ def _minus(x):
 
 def tension_compression(s: State, p: Mapping):
     """(W+, W-): W_el at the tensile and compressive stretches (Tang et al. split)."""
-    W_plus = strain_energy([_plus(lam) for lam in s.stretches], _plus(s.J), p)
-    W_minus = strain_energy([_minus(lam) for lam in s.stretches], _minus(s.J), p)
-    return W_plus, W_minus
+    if s.stretches is None:
+        S_plus, S_minus = shear_split(s.C)
+    else:
+        S_plus = sum(_h(_plus(lam) ** 2) for lam in s.stretches)
+        S_minus = sum(_h(_minus(lam) ** 2) for lam in s.stretches)
+    return strain_energy(S_plus, _plus(s.J), p), strain_energy(S_minus, _minus(s.J), p)
 
 
 def psi_elastic(s: State, p: Mapping):
@@ -110,7 +170,10 @@ def psi_elastic(s: State, p: Mapping):
 
 
 def psi_damage(s: State, p: Mapping):
-    """Griffith-type damage energy (Eq. Psifrac): kappa_c (d^2/4 + Lambda_d |grad0 d|^2)."""
+    """Griffith-type damage energy (Eq. Psifrac): kappa_c (d^2/4 + Lambda_d |grad0 d|^2); without
+    a damage gradient (a local damage, grad0_d = 0) Lambda_d need not exist."""
+    if _is_zero(s.grad0_d):
+        return p["kappa_c"] * s.d**2 / 4
     return p["kappa_c"] * (s.d**2 / 4 + p["Lambda_d"] * ufl.dot(s.grad0_d, s.grad0_d))
 
 

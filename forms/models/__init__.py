@@ -1,7 +1,7 @@
 """The model registry: every model the scenes can name (forms.models.MODELS[name])."""
-from forms.models import cahn_hilliard, gas_liquid, liquid_solid, three_phase
+from forms.models import cahn_hilliard, gas_liquid, liquid_solid, poromechanics, three_phase
 from forms.models.base import Forms, Model
 
-MODELS = {m.MODEL.name: m.MODEL for m in (gas_liquid, three_phase, liquid_solid, cahn_hilliard)}
+MODELS = {m.MODEL.name: m.MODEL for m in (gas_liquid, three_phase, liquid_solid, cahn_hilliard, poromechanics)}
 
 __all__ = ["MODELS", "Forms", "Model"]

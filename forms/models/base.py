@@ -63,9 +63,22 @@ class Model:
     ensemble_figure: str | None = None         # plot of several runs of this model (solver.plot)
     analyses: Sequence[str] = ()               # commands that apply to this model, e.g. "lsa"
     fieldsplit_options: Mapping = field(default_factory=dict)   # PETSc options of solver.linear = "fieldsplit"
+    # field -> (shape, degree offset): e.g. {"u_s": ("vector", 1)} is a vector field one degree
+    # above the scene's mesh.degree (Taylor-Hood against the pressure-like potential); others scalar
+    elements: Mapping[str, tuple] = field(default_factory=dict)
+    # homogeneous Dirichlet conditions: (field, component or None, faces); faces in periodic
+    # directions and components beyond the mesh dimension are skipped
+    dirichlet: Sequence[tuple] = ()
+    boundary: bool = False                     # build() takes ds=, the measure of the tagged faces
 
-    def forms(self, u, u_t, v, p, terms=None, potentials="derived") -> Forms:
+    def forms(self, u, u_t, v, p, terms=None, potentials="derived", ds=None) -> Forms:
         if potentials not in self.potentials:
             raise ValueError(f"model {self.name} offers potentials {self.potentials}, not {potentials!r}")
         kw = {"potentials": potentials} if len(self.potentials) > 1 else {}
+        if self.boundary:
+            kw["ds"] = ds
         return self.build(u, u_t, v, p, tuple(terms or self.terms), **kw)
+
+    def components(self, name: str, dim: int) -> int:
+        """Number of scalar components of a field on a dim-dimensional mesh."""
+        return dim if self.elements.get(name, ("scalar",))[0] == "vector" else 1

@@ -1,0 +1,109 @@
+"""Liquid-solid poromechanics with damage in 1D, 2D and 3D: the deforming skeleton on a fixed
+Eulerian mesh (section "Liquid-Solid System" in tensor form; appendix Model Summary).
+
+Unknowns: the solid's Eulerian displacement u_s (vector, one degree above the scalars), the
+porosity phi, its exchange potential nu_l = delta E/delta phi at fixed deformation, and the
+liquid's chemical potential mu_l = p + Psi_l (the pressure of the no-void constraint plus the
+capillary potential). E = integral of f dx, f = psi/J the free energy per current volume.
+
+The equations are the stationarity conditions of the Rayleighian (Onsager) of the gradient flow
+    dE/dt [v_s] + integral |w_l|^2/(2 phi) - integral mu_l div(v_s + w_l)
+over the solid velocity v_s and the relative liquid flux w_l, with the kinematics of forms.eulerian:
+  constraint   phi = 1 - (1 - phi0) det(I - grad u_s)                 (Eq. Incompressibility)
+  potential    nu_l = df/dphi - div df/dgrad(phi)                     (Eq. Capillary definition)
+  equilibrium  nu_l dphi[zeta] + df/dgrad(u_s) : grad(F^-1 zeta) = mu_l div zeta   for all zeta
+               (Eqs. momentumconservation, Stress decomposition: the Korteweg stress comes out of
+               the nu_l term, the effective stress out of the second)
+  continuity   div(v_s + w_l) = 0, v_s = F du_s/dt, w_l = -phi grad mu_l   (Eqs. Q equation, Darcy-like)
+so that dE/dt = -integral phi |grad mu_l|^2 + boundary work. The solid's mass balance holds
+through the constraint.
+
+Damage d is a field as in 1D (Eq. d elliptic: delta E/delta d = 0, nodal rule) but its Newton
+steps are not projected into [0, 1]: projecting d alone breaks the coupled (u_s, d) Newton
+direction (1D compaction, 200 cells: Newton stagnates at a fixed residual and the run fails at
+t = 3.2e-3; unprojected it completes, d_max = 1.0003, harmless as g(d) is even about 1). Eliminating it as the local minimiser of f (f is quadratic in d when
+its gradient term is dropped: d = 4(1 - Theta) W+/(4(1 - Theta) W+ + kappa_c)) was measured
+on the 1D compaction (200 cells, Gamma2 = 1e-3): Newton stagnates at residuals 1e-8 where
+the damage switches on (the eliminated energy softens within W+ ~ kappa_c = 1e-8) and the run
+fails at t = 1.9e-3 with every line search; with d a field it runs to steady state.
+
+Boundaries (flow along x, the compaction of Fig. FDD): liquid enters at the left face with the
+flux Q0 (w_l.n = -Q0), the right face is drained (mu_l = 0); the solid does not move on the
+left and right faces (u_s = 0) and slides on the others (rollers: u_s.n = 0); periodic
+directions have no faces.
+"""
+from __future__ import annotations
+
+import ufl
+
+from engine.mesh import TAGS
+from forms import energy, eulerian
+from forms.gradient_flow import dxg, exchange_potentials, lumped, weak_derivative
+from forms.models.base import Forms, Model
+
+grad, inner, div = ufl.grad, ufl.inner, ufl.div
+
+
+def build(u, u_t, v, p, terms, ds):
+    us, phi, nu_l, mu_l, d = u
+    zeta, r, s, q, e = v
+    domain = ufl.domain.extract_unique_domain(phi)
+    G = ufl.variable(grad(us))
+    Pl, Gl = ufl.variable(phi), ufl.variable(grad(phi))
+    D, Gd = ufl.variable(d), ufl.variable(grad(d))
+    st = eulerian.state(Pl, Gl, G, D, Gd)
+    f = energy.psi(st, p, terms) / st.J
+
+    dxl, dxm = lumped(r), dxg(zeta)
+    g = eulerian.porosity(G, p)
+    dG = grad(eulerian.virtual_du(G, zeta))
+    v_s = eulerian.solid_velocity(G, u_t[0])
+    w_l = -phi * grad(mu_l)
+    e_x = ufl.unit_vector(0, ufl.shape(us)[0])
+    residual = (phi - g) * r * dxl \
+        + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,)) \
+        + nu_l * inner(ufl.diff(g, G), dG) * dxl + inner(ufl.diff(f, G), dG) * dxm \
+        - mu_l * div(zeta) * dxm \
+        + inner(v_s + w_l, grad(q)) * dxm + p["Q0"] * q * ds(TAGS["left"]) \
+        + weak_derivative(f, D, Gd, e)
+    x = ufl.SpatialCoordinate(domain)
+    J = ufl.det(eulerian.deformation(G))
+    outputs = {"phi": phi, "phi_s": 1 - phi, "d": d, "J": J, "mu_l": mu_l,
+               "w_l_x": inner(w_l, e_x)}
+    for i in range(ufl.shape(us)[0]):     # the solid's reference coordinates: deformed grid lines
+        outputs[f"X_{i}"] = x[i] - us[i]
+    return Forms(residual=residual, energy=f * dxm,
+                 totals={"solid": (1 - phi) * dxl, "liquid": phi * dxl},
+                 outputs=outputs,
+                 positive={"phi_l": phi, "phi_s": 1 - phi, "det_F_inv": ufl.det(eulerian.inverse_gradient(G))})
+
+
+def initial(p, init, eta):
+    """A relaxed, undamaged packing at rest: u_s = 0, phi = phi0."""
+    return {"phi": p["phi0"]}
+
+
+def metrics(snap, scene):
+    """The 1D compaction metrics on the profile along x (averaged over the other directions)."""
+    from forms.models import liquid_solid
+    return liquid_solid.metrics(snap, scene)
+
+
+#: solver.linear = "fieldsplit": the mechanics (u_s) and the transport (phi, nu_l, mu_l) blocks
+FIELDSPLIT = {"pc_fieldsplit_type": "multiplicative",
+              "fieldsplit_mech_ksp_type": "preonly", "fieldsplit_mech_pc_type": "lu",
+              "fieldsplit_transport_ksp_type": "preonly", "fieldsplit_transport_pc_type": "lu",
+              "fieldsplit_damage_ksp_type": "preonly", "fieldsplit_damage_pc_type": "jacobi"}
+
+MODEL = Model(
+    name="poromechanics", fields=("u_s", "phi", "nu_l", "mu_l", "d"), algebraic=("phi", "nu_l", "mu_l", "d"),
+    terms=("elastic", "damage", "interface"),
+    parameters=("phi0", "Theta", "D", "varsigma", "Gamma2", "kappa_c", "Lambda_d", "Q0"),
+    build=build, initial=initial, metrics=metrics, dims=(1, 2, 3),
+    splits={"mech": ("u_s",), "transport": ("phi", "nu_l", "mu_l"), "damage": ("d",)},
+    fieldsplit_options=FIELDSPLIT,
+    columns=("delta", "phi_at_1", "rms_sharp_interface", "d_max"), ensemble_figure="compaction",
+    elements={"u_s": ("vector", 1)},
+    dirichlet=(("u_s", None, ("left", "right")), ("u_s", 1, ("bottom", "top")), ("u_s", 2, ("back", "front")),
+               ("mu_l", None, ("right",))),
+    boundary=True)

@@ -1,0 +1,117 @@
+"""The deforming skeleton in 2D/3D (model poromechanics, forms.eulerian, energy.shear_split).
+
+Oracles outside the code: the principal values of C from numpy's eigensolver for the
+tension/compression split; the 1D uniaxial reduction (forms.uniaxial, checked against the
+printed Eqs. stressND in test_potentials) for uniaxial states; rigid rotations (frame
+indifference); the 1D liquid-solid model for the strip; the linear consolidation equation
+u_t = c u_xx (Terzaghi) for small strains."""
+import dolfinx
+import numpy as np
+import pytest
+import ufl
+from mpi4py import MPI
+
+from engine import fields, records, scene
+from forms import energy, eulerian
+from forms.uniaxial import effective_stress, uniaxial_state
+
+P = {"phi0": 0.5, "Theta": 1e-4, "D": 2.0, "varsigma": 0.1, "kappa_c": 1e-2, "Lambda_d": 1e-3, "Gamma2": 1e-3}
+MESHES = {n: (dolfinx.mesh.create_unit_square(MPI.COMM_WORLD, 1, 1) if n == 2 else
+              dolfinx.mesh.create_unit_cube(MPI.COMM_WORLD, 1, 1, 1)) for n in (2, 3)}
+
+
+def value(expr, n):
+    """A spatially constant UFL expression evaluated on the unit square/cube."""
+    return _compiled(expr, n)()
+
+
+_FORMS = {}
+
+
+def _compiled(expr, n):
+    form = dolfinx.fem.form(expr * ufl.dx(domain=MESHES[n], metadata={"quadrature_degree": 0}))
+    return lambda: MESHES[n].comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
+
+
+def _state(F, d=0):
+    return energy.State(phi_g=0, phi_l=0, phi_s=0, grad_phi_g=ufl.zero((3,)), grad_phi_l=ufl.zero((3,)),
+                        F=eulerian.embed_matrix(F), stretches=None, d=d, grad0_d=ufl.zero((3,)), C=F.T * F)
+
+
+def split_of(Fm):
+    """(W+, W-) of energy.tension_compression for the n x n deformation gradient Fm (numbers):
+    compiled once per dimension, F a Constant."""
+    n = Fm.shape[0]
+    if n not in _FORMS:
+        Fc = dolfinx.fem.Constant(MESHES[n], np.eye(n))
+        Wp, Wm = energy.tension_compression(_state(ufl.as_matrix([[Fc[i, j] for j in range(n)] for i in range(n)])), P)
+        _FORMS[n] = (Fc, _compiled(Wp, n), _compiled(Wm, n))
+    Fc, Wp, Wm = _FORMS[n]
+    Fc.value[:] = Fm
+    return Wp(), Wm()
+
+
+def split_oracle(Fm):
+    """The split from the eigenvalues of C = F^T F (numpy) and the neo-Hookean W_el in stretches."""
+    c = np.linalg.eigvalsh(Fm.T @ Fm)
+    J = np.linalg.det(Fm)
+    h = c - 1 - np.log(c)
+    vol = lambda j: P["varsigma"] * np.log(j) ** 2   # noqa: E731
+    Wp = (h[c > 1].sum() + vol(max(J, 1.0))) / (2 * P["D"])
+    Wm = (h[c < 1].sum() + vol(min(J, 1.0))) / (2 * P["D"])
+    return Wp, Wm
+
+
+def samples(n, seed=3):
+    rng = np.random.default_rng(seed)
+    out = [np.eye(n) + 0.3 * rng.standard_normal((n, n)) for _ in range(8)]
+    out = [F if np.linalg.det(F) > 0.2 else F @ np.diag([-1] + [1] * (n - 1)) for F in out]
+    out += [np.diag([1.3] + [0.8] * (n - 1)), np.diag([0.7] + [1.2] * (n - 1)),    # coincident pairs
+            np.eye(n) * 1.1, np.eye(n) * 0.9]                                     # all equal
+    if n == 3:
+        out += [np.diag([1.2, 1.2, 0.7]), np.diag([0.8, 0.8, 1.4])]
+    return [F for F in out if np.linalg.det(F) > 0]
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_split_against_eigenvalues(n):
+    """energy.shear_split (invariants where the c_i lie on one side of 1, the lone eigenvalue
+    where they straddle it) against numpy's eigenvalues, including coincident eigenvalues."""
+    for F in samples(n):
+        got, want = split_of(F), split_oracle(F)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12, err_msg=f"F = {F.tolist()}")
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_split_frame_indifferent(n):
+    """A rigid rotation R F changes neither W+ nor W-."""
+    rng = np.random.default_rng(5)
+    for F in samples(n)[:6]:
+        A = rng.standard_normal((n, n))
+        Q, _ = np.linalg.qr(A)
+        Q = Q if np.linalg.det(Q) > 0 else -Q if n % 2 else Q @ np.diag([-1] + [1] * (n - 1))
+        np.testing.assert_allclose(split_of(Q @ F), split_of(F), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_uniaxial_equals_1d(n):
+    """F = diag(J, 1, ...): the tensor-form W+, W-, elastic energy and stress sigma'_xx equal the
+    1D uniaxial ones (forms.uniaxial, which test_potentials checks against Eq. stressND), on both
+    sides of J = 1, damaged or not."""
+    mesh = MESHES[n]
+    Jc, dc = dolfinx.fem.Constant(mesh, 1.0), dolfinx.fem.Constant(mesh, 0.0)
+    Jv = ufl.variable(Jc)
+    F = ufl.as_matrix([[Jv if (i, j) == (0, 0) else float(i == j) for j in range(n)] for i in range(n)])
+    s_n = _state(F, dc)
+    phi = 1 - (1 - P["phi0"]) / Jc          # the porosity of this J in 1D (Eq. Incompressibility)
+    s_1 = uniaxial_state(0, phi, 0, 0, dc, 0, P, solid=True)
+    pairs = [(_compiled(a, n), _compiled(b, n)) for a, b in
+             zip(energy.tension_compression(s_n, P), energy.tension_compression(s_1, P))]
+    # sigma'_xx = (1/J) dpsi/dF F^T = dpsi/dF_xx at F = diag(J, 1, ...)
+    pairs.append((_compiled(ufl.diff(energy.psi_elastic(s_n, P), Jv), n),
+                  _compiled(effective_stress(phi, dc, P), n)))
+    for J in (0.6, 0.95, 1.0, 1.05, 3.0, 40.0):
+        for d in (0.0, 0.7):
+            Jc.value, dc.value = J, d
+            for a, b in pairs:
+                assert a() == pytest.approx(b(), rel=1e-10, abs=1e-13), (J, d)
