@@ -18,7 +18,18 @@ _TENSOR_CELLS = ("interval", "quadrilateral", "hexahedron")
 
 
 def _degree(v) -> int:
-    """Polynomial degree of a test function (or a component of a mixed one)."""
+    """Polynomial degree of a test function, or of the sub-element a component of a mixed test
+    function belongs to (the mixed element's degree is its highest sub-element's)."""
+    first = v.ufl_operands[0] if isinstance(v, ufl.classes.ListTensor) else v
+    if isinstance(first, ufl.classes.Indexed):
+        arg, index = first.ufl_operands
+        subs = getattr(arg.ufl_element(), "sub_elements", None)
+        if isinstance(arg, ufl.classes.Argument) and subs and len(index) == 1:
+            flat = int(index[0])
+            for sub in subs:
+                if flat < sub.reference_value_size:
+                    return max(1, sub.embedded_superdegree)
+                flat -= sub.reference_value_size
     return max(1, ufl.algorithms.estimate_total_polynomial_degree(v))
 
 
@@ -47,9 +58,10 @@ def dxg(v):
     return ufl.dx(metadata={"quadrature_degree": 2 * _degree(v)})
 
 
-def weak_derivative(f, var, grad_var, v):
-    """Weak form of delta(integral f dx)/delta var in direction v (var, grad_var: ufl.variable)."""
-    return ufl.diff(f, var) * v * lumped(v) + ufl.inner(ufl.diff(f, grad_var), ufl.grad(v)) * dxg(v)
+def weak_derivative(f, var, grad_var, v, dx=None):
+    """Weak form of delta(integral f dx)/delta var in direction v (var, grad_var: ufl.variable);
+    dx: one measure for both parts instead of lumped(v) and dxg(v)."""
+    return ufl.diff(f, var) * v * (dx or lumped(v)) + ufl.inner(ufl.diff(f, grad_var), ufl.grad(v)) * (dx or dxg(v))
 
 
 def discrete_energy(f, f_local, v):
@@ -60,9 +72,10 @@ def discrete_energy(f, f_local, v):
     return f_local * lumped(v) + (f - f_local) * dxg(v)
 
 
-def exchange_potentials(f, variables, tests):
+def exchange_potentials(f, variables, tests, dx=None):
     """Weak forms nu_a v_a - delta E/delta phi_a [v_a] for (nu_a, (Pa, Ga), v_a) triples."""
-    return sum(nu * v * lumped(v) - weak_derivative(f, P, G, v) for nu, (P, G), v in zip(*variables, tests))
+    return sum(nu * v * (dx or lumped(v)) - weak_derivative(f, P, G, v, dx)
+               for nu, (P, G), v in zip(*variables, tests))
 
 
 def flux_potentials(phi_g, phi_l, grad_nu_g, grad_nu_l):

@@ -115,3 +115,59 @@ def test_uniaxial_equals_1d(n):
             Jc.value, dc.value = J, d
             for a, b in pairs:
                 assert a() == pytest.approx(b(), rel=1e-10, abs=1e-13), (J, d)
+
+
+# --- small strains: linear consolidation (Terzaghi's equation) -------------------------------
+LINEAR = ["Q0=0", "kappa_c=1e4", "Gamma2=1e-6", "Lambda_d=1e-8", "solver.rtol=1e-8", "solver.atol=1e-10",
+          "solver.dt0=1e-5", "time.first_output=0.01", "time.outputs=2"]
+
+
+def consolidate(dim, A=1e-4, T=0.1, n=40):
+    """Relax u_s = A sin(pi x) e_x (no inflow, drained right face, damage off: kappa_c large).
+    Returns (mode amplitude at T, the problem)."""
+    from engine.initial import interpolate_fields
+    from engine.loop import RunState, advance
+    from engine.problem import build
+    from engine import stepping
+    mesh = ["mesh.cells=40", "mesh.domain=[0.0, 1.0]"] if dim == 1 else \
+        [f"mesh.cells=[{n}, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.025]]"]
+    sc = scene.load("compaction-2d", LINEAR + mesh + [f"time.t_end={T}"])
+    pb = build(sc, MPI.COMM_WORLD)
+    interpolate_fields(pb, {"u_s": lambda x: np.vstack([A * np.sin(np.pi * x[0])] + [0 * x[0]] * (dim - 1)),
+                            "phi": sc.parameters["phi0"]})
+    pb.solve_algebraic()
+    x = pb.create_vector()
+    pb.get_state(x)
+    ts = stepping.make_ts(pb, x, 0.0, 1e-5)
+    E0 = pb.free_energy()
+    solid0 = pb.conserved()["solid"]
+    state = advance(RunState(problem=pb, ts=ts, x=x, t=0.0, t_end=T))
+    assert state.status == "completed", state.reason
+    pb.set_state(x)
+    X = ufl.SpatialCoordinate(pb.mesh)
+    us = ufl.split(pb.u)[0]
+    amp = 2 * dolfinx.fem.assemble_scalar(dolfinx.fem.form(us[0] * ufl.sin(ufl.pi * X[0]) * ufl.dx(metadata={"quadrature_degree": 6})))
+    width = 1.0 if dim == 1 else 0.025
+    amp = pb.comm.allreduce(amp, op=MPI.SUM) / width
+    ts.destroy()
+    return amp, pb, E0, solid0
+
+
+@pytest.mark.parametrize("dim", [1, 2])
+def test_linear_consolidation(dim):
+    """Small strains: u_t = phi0 [M u_xx - Gamma2 (1 - phi0)^2 u_xxxx] with M = (2 + varsigma)/D
+    the uniaxial modulus of W_el at J = 1 (continuity u_t = -w_l = phi0 dmu/dx; equilibrium
+    dmu/dx = d(sigma' + K)/dx + dPsi_l/dx). A sin(pi x) mode decays at
+    s = phi0 pi^2 (M + Gamma2 (1 - phi0)^2 pi^2). The energy falls, the solid is conserved."""
+    A, T = 1e-4, 0.1
+    amp, pb, E0, solid0 = consolidate(dim, A, T)
+    p = pb.scene.parameters
+    M = (2 + p["varsigma"]) / p["D"]
+    k = np.pi
+    s = p["phi0"] * k**2 * (M + p["Gamma2"] * (1 - p["phi0"]) ** 2 * k**2)
+    want = A * np.exp(-s * T)
+    print(f"{dim}D: amplitude {amp:.6e}, Terzaghi {want:.6e} (decay {amp / A:.4f}), rel. error {amp / want - 1:.2e}")
+    assert abs(amp / want - 1) < 2e-3            # strain 3e-4: the nonlinear terms are O(1e-4)
+    assert amp / A < 0.65                        # it did decay
+    assert pb.free_energy() < E0
+    assert abs(pb.conserved()["solid"] / solid0 - 1) < 1e-9

@@ -38,7 +38,7 @@ import ufl
 
 from engine.mesh import TAGS
 from forms import energy, eulerian
-from forms.gradient_flow import dxg, exchange_potentials, lumped, weak_derivative
+from forms.gradient_flow import exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
 
 grad, inner, div = ufl.grad, ufl.inner, ufl.div
@@ -54,26 +54,26 @@ def build(u, u_t, v, p, terms, ds):
     st = eulerian.state(Pl, Gl, G, D, Gd)
     f = energy.psi(st, p, terms) / st.J
 
-    dxl, dxm = lumped(r), dxg(zeta)
+    dxn = lumped(zeta)
+
     g = eulerian.porosity(G, p)
     dG = grad(eulerian.virtual_du(G, zeta))
     v_s = eulerian.solid_velocity(G, u_t[0])
     w_l = -phi * grad(mu_l)
     e_x = ufl.unit_vector(0, ufl.shape(us)[0])
-    residual = (phi - g) * r * dxl \
-        + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,)) \
-        + nu_l * inner(ufl.diff(g, G), dG) * dxl + inner(ufl.diff(f, G), dG) * dxm \
-        - mu_l * div(zeta) * dxm \
-        + inner(v_s + w_l, grad(q)) * dxm + p["Q0"] * q * ds(TAGS["left"]) \
-        + weak_derivative(f, D, Gd, e)
+    residual = (phi - g) * r * dxn \
+        + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,), dxn) \
+        + (nu_l * inner(ufl.diff(g, G), dG) + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
+        + inner(v_s + w_l, grad(q)) * dxn + p["Q0"] * q * ds(TAGS["left"]) \
+        + weak_derivative(f, D, Gd, e, dxn)
     x = ufl.SpatialCoordinate(domain)
     J = ufl.det(eulerian.deformation(G))
     outputs = {"phi": phi, "phi_s": 1 - phi, "d": d, "J": J, "mu_l": mu_l,
                "w_l_x": inner(w_l, e_x)}
     for i in range(ufl.shape(us)[0]):     # the solid's reference coordinates: deformed grid lines
         outputs[f"X_{i}"] = x[i] - us[i]
-    return Forms(residual=residual, energy=f * dxm,
-                 totals={"solid": (1 - phi) * dxl, "liquid": phi * dxl},
+    return Forms(residual=residual, energy=f * dxn,
+                 totals={"solid": (1 - phi) * dxn, "liquid": phi * dxn},
                  outputs=outputs,
                  positive={"phi_l": phi, "phi_s": 1 - phi, "det_F_inv": ufl.det(eulerian.inverse_gradient(G))})
 
