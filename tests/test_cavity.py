@@ -32,7 +32,11 @@ def test_conservation_and_energy(runs, run):
 def test_cavities_open_at_D2(runs):
     out = runs / "r2"
     m = summary(out)["metrics"][-1]
-    assert m["cavities"] >= 3
+    # measured at t = 0.01 (README: 9 by t = 0.001, 8 from t = 0.004): 8 cavities of mean width
+    # 0.0209, packing 0.6939; spreads of the work-precision study (count exact, width 1.2 %,
+    # packing 9e-5 at t = 0.004 against the 4000-cell reference), with a margin: 3.5 %, 1e-3
+    assert m["cavities"] == 8
+    assert m["cavity_width_mean"] == pytest.approx(0.0209, rel=0.035)
     _, x, phi_s = fields.read(out, "phi_s")
     _, _, d = fields.read(out, "d")
     phi_s, d = phi_s[-1], d[-1]
@@ -44,7 +48,7 @@ def test_cavities_open_at_D2(runs):
     packing = dist > 0.03
     assert packing.mean() > 0.3 and d[packing].max() < 1e-3   # undamaged ...
     assert np.ptp(phi_s[packing]) < 0.01                      # ... uniformly compressed
-    assert m["packing_phi_s"] > 0.52                       # more than initially (0.52)
+    assert m["packing_phi_s"] == pytest.approx(0.6939, abs=1e-3)   # compressed from 0.52
     assert 0.0 <= d.min() and d.max() <= 1.0 + 1e-12
 
 

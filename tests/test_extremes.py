@@ -39,6 +39,30 @@ def test_case_keeps_the_contract(suite, case):
         assert row["max_drift"] < extremes.DRIFT_TOL
 
 
+#: which cases stop, measured (README table, docs/figures/extremes.csv): the two compaction
+#: limits of the model; where they stop (the bounded quantity that goes to zero and at which
+#: end) and when (t_final within 5 %: 0.958 and 0.963 in two runs of the Theta case, 0.611 twice
+#: for D = 20). Every other case completes.
+STOPS = {"compaction-Theta-1e-8": (0.96, "min phi_s", "x = 0.000000"),
+         "compaction-D-20": (0.611, "min phi_l", "x = 1.000000")}
+
+
+@serial_only
+@pytest.mark.parametrize("case", CASES)
+def test_case_outcome_is_the_measured_one(suite, case):
+    out, _ = suite
+    row = extremes.inspect(out / case)
+    if case not in STOPS:
+        assert row["outcome"] == "completed", f"{case}: {row}"
+        return
+    t_stop, quantity, where = STOPS[case]
+    assert row["outcome"] == "failed", f"{case}: {row}"
+    assert row["t_final"] == pytest.approx(t_stop, rel=0.05)
+    # the diagnostic names the vanishing quantity at the end where it vanishes
+    value = row["reason"].split(f"{quantity} = ")[1].split()[0]
+    assert float(value) < 1e-5 and f"{quantity} = {value} at {where}" in row["reason"], row["reason"]
+
+
 @serial_only
 def test_suite_table_and_exit_status(suite):
     out, code = suite

@@ -48,8 +48,10 @@ def test_gas_conserved_and_energy_decreases(small_runs, run):
 def test_domains_form_then_coarsen(small_runs):
     d = [m["domains"] for m in summary(small_runs / "mpi2")["metrics"]]
     peak = int(np.argmax(d))
-    assert d[peak] >= 4                      # spinodal decomposition into many domains
-    assert d[-1] < d[peak]                   # coarsening: fewer, larger domains later
+    # spinodal decomposition into 6 domains, coarsening to 4 by t = 0.01 (measured; the same
+    # counts at 400 cells and at time tolerance 1e-6)
+    assert d[peak] == 6
+    assert d[-1] == 4
     assert all(a >= b for a, b in zip(d[peak:], d[peak + 1:]))
 
 

@@ -28,7 +28,7 @@ def test_run_in_process_conserves_gas_and_writes_outputs():
     assert abs(s["conserved"]["relative_drift"]["gas"]) < 1e-10
     E = np.array(s["free_energy"])[:, 1]
     assert np.all(np.diff(E) <= 1e-9 * abs(E[0]))
-    assert s["metrics"][-1]["domains"] >= 2
+    assert s["metrics"][-1]["domains"] == 5   # measured; the same at 256 cells and at time tolerance 1e-7
 
 
 def test_partition_independent_initial_condition():

@@ -22,7 +22,7 @@ def test_sweep_runs_members_and_resumes(tmp_path):
     rows = list(csv.DictReader(open(out / "sweep.csv")))
     assert [r["member"] for r in rows] == ["D=0.5", "D=2"]
     assert all(r["status"] == "completed" for r in rows)
-    assert int(rows[0]["cavities"]) == 0 and int(rows[1]["cavities"]) >= 3
+    assert int(rows[0]["cavities"]) == 0 and int(rows[1]["cavities"]) == 8   # as the cavity scene at t = 0.004
     assert (out / "sweep.png").is_file() and (out / "sweep.json").is_file()
     assert summary(out / "D=2")["parameters"]["D"] == 2.0
     again = run_cli("sweep", str(spec), "--output", str(out), ranks=2)
