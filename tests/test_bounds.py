@@ -40,7 +40,7 @@ def test_admissible_state_passes(problem):
     ("phi_g", bump_at(0.3, 0.275, -1e-3), 0.5, -1e-3),            # no gas left at x = 0.3
     ("phi_l", bump_at(0.3, 0.275, 0.5), 0.5, 0.0),                 # gas fills the pores: phi_l = 0
     ("phi_s", 0.275, bump_at(0.3, 0.5, 1.0 + 2e-3), -2e-3),        # porosity above 1
-])
+], ids=["phi_g", "phi_l", "phi_s"])
 def test_violation_is_named_and_placed(problem, name, phi_g, phi, value):
     set_state(problem, phi_g, phi)
     bad, mins = bounds.violation(problem)

@@ -9,9 +9,10 @@ the mean width within 3.0 % of the reference (default preset 2.4 %) and the pack
 The tolerances below are these spreads: widths +- 3.5 %, packing +- 1e-3, counts exact.
 
 Onset (cavity scene, S0 = 0.55): the hand-derived dispersion relation (tests/oracle/lsa_closed.py)
-puts the threshold at this S0 between D = 1.0 (stable: no unstable mode) and D = 1.1
-(s* = 19.8, k* = 23.6) for the derived potentials, and between D = 1.6 (stable) and
-D = 1.7 (s* = 84, k* = 23.1) with the printed Pi_l. The runs bracket it the same way: no
+puts the threshold at this S0 at D = 1.0030 for the derived potentials (the critical D = 0.975
+of the phase plane is the minimum over S0, at S0 = 0.587) and at D = 1.6066 with the printed
+Pi_l: D = 1.0 is stable, D = 1.1 unstable (s* = 19.8, k* = 23.6); as printed, 1.6 stable and
+1.7 unstable (s* = 84, k* = 23.1). The runs bracket it the same way: no
 cavity by t = 1 below, one cavity (all the free gas, width 0.22-0.24) above. The onset runs use
 the fast preset (500 cells, tol 1e-3; the same outcome as the default preset, which takes 2-3
 times longer: D = 1.1 one cavity of width 0.222 against 0.224, as-printed D = 1.7 0.236 both).
