@@ -20,10 +20,7 @@ import numpy as np
 from petsc4py import PETSc
 
 from engine import bounds, stepping
-
-
-class RunFailure(RuntimeError):
-    """A run that cannot go on; the message says what, where and when."""
+from engine.errors import IOFailure, RunFailure   # noqa: F401  (engine.loop.RunFailure for callers)
 
 
 @dataclass
@@ -137,10 +134,12 @@ def _all(hooks, method, state):
 
 
 def advance(state: RunState, hooks=()) -> RunState:
-    """Step from state.t to state.t_end; the outcome is in state.status/reason/code."""
-    _all(hooks, "start", state)
+    """Step from state.t to state.t_end; the outcome is in state.status/reason/code. Every
+    finish hook runs, whatever the outcome; a RunFailure in one (a write that failed on every
+    rank alike: engine.collective) fails the run and the next ones still run."""
     verdict = None
     try:
+        _all(hooks, "start", state)
         while state.t < state.t_end * (1 - 1e-12):
             verdict = _first(hooks, "before_step", state)
             if verdict:
@@ -159,8 +158,22 @@ def advance(state: RunState, hooks=()) -> RunState:
                                                                      verdict.code, verdict.output)
     except (RunFailure, PETSc.Error, RuntimeError) as e:
         state.status, state.reason, state.code, state.stop_output = "failed", str(e), 1, False
-    _all(hooks, "finish", state)
+    for h in hooks:
+        f = getattr(h, "finish", None)
+        try:
+            if f:
+                f(state)
+        except RunFailure as e:
+            fail(state, str(e))
     return state
+
+
+def fail(state: RunState, reason: str) -> None:
+    """Mark the run failed; a reason after an earlier failure is appended to it."""
+    if state.status == "failed":
+        state.reason = f"{state.reason}; then {reason}"
+    else:
+        state.status, state.reason, state.code, state.stop_output = "failed", reason, 1, False
 
 
 def evolving_dofs(problem) -> np.ndarray:

@@ -1,8 +1,12 @@
 """What a run writes besides its records (engine.records): fields.xdmf, the progress line."""
 from __future__ import annotations
 
+import ctypes
+import errno
 import math
 import platform
+import re
+import shutil
 import sys
 import time
 from importlib import metadata
@@ -12,6 +16,8 @@ import dolfinx
 import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
+
+from engine import collective
 
 
 def versions() -> dict:
@@ -31,22 +37,53 @@ def versions() -> dict:
     return out
 
 
+#: free space below which a failed HDF5 write is put down to a full disk
+FULL_BYTES = 1 << 20
+
+
+def quiet_hdf5() -> None:
+    """Off: the HDF5 library's own error report (dozens of lines on stderr for one failed
+    write) in the HDF5 that dolfinx uses; the failure is reported in one line (IOFailure)."""
+    libs = {ln.split()[-1] for ln in open("/proc/self/maps") if re.search(r"/libhdf5(_[a-z]+)?\.so", ln)}
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+            lib.H5Eset_auto2.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]
+            lib.H5Eset_auto2(0, None, None)   # H5E_DEFAULT, no printing function
+        except (OSError, AttributeError):
+            pass
+
+
 class FieldWriter:
     """fields.xdmf (+ .h5): every output field of the scene at the output times.
 
-    The file is reopened in append mode for each output time and closed again, so
-    that what has been written is complete on disk (HDF5 metadata flushed) if the
-    run is killed later."""
+    The file is created (with the mesh) at the first output time, so that a segment that writes
+    no field leaves no file; it is reopened in append mode for each output time and closed
+    again, so that what has been written is complete on disk (HDF5 metadata flushed) if the
+    run is killed later. A write that fails on any rank is an IOFailure on every rank."""
 
     def __init__(self, comm, path: Path, mesh):
-        self.comm, self.path = comm, Path(path)
-        with dolfinx.io.XDMFFile(comm, str(self.path), "w") as f:
-            f.write_mesh(mesh)
+        self.comm, self.path, self.mesh = comm, Path(path), mesh
+        self.created = False
+        quiet_hdf5()
+
+    def _write(self, fields: dict, t: float) -> None:
+        try:
+            with dolfinx.io.XDMFFile(self.comm, str(self.path), "a" if self.created else "w") as f:
+                if not self.created:
+                    f.write_mesh(self.mesh)
+                for fn in fields.values():
+                    f.write_function(fn, t)
+        except RuntimeError as e:   # HDF5 does not say why: a full disk is the usual reason
+            free = shutil.disk_usage(self.path.parent).free
+            if free < FULL_BYTES:
+                raise OSError(errno.ENOSPC, f"No space left on device ({free} bytes free; {e})",
+                              str(self.path.with_suffix(".h5"))) from None
+            raise
 
     def write(self, fields: dict, t: float) -> None:
-        with dolfinx.io.XDMFFile(self.comm, str(self.path), "a") as f:
-            for fn in fields.values():
-                f.write_function(fn, t)
+        collective.agree(self.comm, f"writing {self.path.with_suffix('.h5')}", self._write, fields, t)
+        self.created = True
 
     def close(self):
         pass

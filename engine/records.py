@@ -8,12 +8,15 @@ what a restart needs to continue the run and its records (time, step size, count
 scene, the free-energy and metric rows, the bound minima)."""
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 from pathlib import Path
 
 import numpy as np
+
+from engine import collective
 
 SUMMARY = "summary.json"
 META = "meta.json"
@@ -34,24 +37,55 @@ def clean(obj):
 
 
 def atomic_write_text(path: Path, text: str) -> None:
+    """path.tmp, then renamed to path; on any error the temporary file is removed."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def write_json(path: Path, data: dict, comm=None) -> None:
-    """Rank 0 (or the caller, without a communicator) writes data to path atomically."""
-    if comm is not None and comm.rank != 0:
-        return
-    atomic_write_text(Path(path), json.dumps(clean(data), indent=1))
+    """Rank 0 (or the caller, without a communicator) writes data to path atomically; an error
+    there is an IOFailure on every rank (engine.collective)."""
+    collective.on_rank0(comm, f"writing {path}", atomic_write_text, Path(path), json.dumps(clean(data), indent=1))
+
+
+#: the bulk of a summary, left out of the compact one written when the disk is full
+ROWS = ("free_energy", "metrics")
+
+
+def _write_summary(path: Path, data: dict) -> None:
+    try:
+        atomic_write_text(path, json.dumps(clean(data), indent=1))
+    except OSError as e:
+        if e.errno != errno.ENOSPC or data.get("status", "running") == "running" or not path.is_file():
+            raise
+        # A full disk at the end of a run: its final status matters more than the rows (which
+        # free_energy.csv and the checkpoint's meta.json keep). A compact summary, written in
+        # place over the old one, needs no new blocks.
+        small = {k: v for k, v in data.items() if k not in ROWS}
+        small["compact"] = "the disk was full: free_energy and metrics left out (see free_energy.csv)"
+        text = json.dumps(clean(small), indent=1).encode()
+        if len(text) > path.stat().st_size:
+            raise
+        with open(path, "r+b") as f:
+            f.write(text)
+            f.truncate()
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def write_summary(outdir: Path, data: dict, comm=None) -> None:
-    write_json(Path(outdir) / SUMMARY, data, comm)
+    """summary.json, atomically, by rank 0; IOFailure on every rank if it cannot be written."""
+    path = Path(outdir) / SUMMARY
+    collective.on_rank0(comm, f"writing {path}", _write_summary, path, data)
 
 
 def read_summary(outdir: Path) -> dict | None:
