@@ -564,6 +564,37 @@ def from_resolved(data: dict) -> dict:
     return data
 
 
+#: What a restart continues unchanged: the physics and the mesh the checkpoint holds, and what
+#: the records of the run mean (its initial condition, the metric threshold, its name). A restart
+#: that changes one of these is refused (start a new run instead).
+RESTART_FIXED = ("name", "description", "model", "potentials", "energy_terms", "parameters",
+                 "parameter_expressions", "mesh", "initial", "metrics")
+#: The numerics a restart may change (time span and output times, solver settings and PETSc
+#: options, checkpoint cadence); each restart's changes are recorded in summary.json "segments".
+RESTART_FREE = ("time", "solver", "checkpoint")
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def restart_changes(old: dict, new: dict) -> tuple[dict, dict]:
+    """(fixed, free): the values that differ between two resolved scenes (Scene.as_dict(), e.g. the
+    checkpoint's and the restart's), {"section.key": [old, new]}, in RESTART_FIXED and RESTART_FREE."""
+    import json
+    a, b = (_flat(json.loads(json.dumps({k: d.get(k) for k in RESTART_FIXED + RESTART_FREE})))
+            for d in (old, new))
+    diff = {k: [a.get(k), b.get(k)] for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+    fixed = {k: v for k, v in diff.items() if k.split(".")[0] in RESTART_FIXED}
+    return fixed, {k: v for k, v in diff.items() if k not in fixed}
+
+
 def _check_cross(s: dict, model) -> None:
     mesh, time, init, p = s["mesh"], s["time"], s["initial"], s["parameters"]
     if s["solver"]["linear"] == "fieldsplit" and not model.splits:
