@@ -11,7 +11,8 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from engine import checkpoint, metrics, output, records
+from engine import checkpoint, collective, metrics, output, records
+from engine.errors import IOFailure
 
 
 class Monitor:
@@ -33,18 +34,24 @@ class EnergyLog:
         rows = state.extra.setdefault("free_energy", [])
         if not rows:
             rows.append([state.t, state.problem.free_energy()])
-        if self.csv_path is not None and state.comm.rank == 0:
-            with open(self.csv_path, "w", newline="") as f:
-                w = csv.writer(f)
-                w.writerow(["time", "free_energy"])
-                w.writerows([r[0], repr(r[1])] for r in rows)
+        if self.csv_path is not None:
+            collective.on_rank0(state.comm, f"writing {self.csv_path}", self._rewrite, rows)
+
+    def _rewrite(self, rows):
+        with open(self.csv_path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time", "free_energy"])
+            w.writerows([r[0], repr(r[1])] for r in rows)
+
+    def _append(self, t, e):
+        with open(self.csv_path, "a") as f:
+            f.write(f"{t!r},{e!r}\n")
 
     def accepted(self, state):
         e = state.problem.free_energy()
         state.extra["free_energy"].append([state.t, e])
-        if self.csv_path is not None and state.comm.rank == 0:
-            with open(self.csv_path, "a") as f:
-                f.write(f"{state.t!r},{e!r}\n")
+        if self.csv_path is not None:
+            collective.on_rank0(state.comm, f"writing {self.csv_path}", self._append, state.t, e)
 
 
 class Outputs:
@@ -66,6 +73,9 @@ class Outputs:
     def record(self, state, t_out):
         fields = state.problem.update_outputs()
         self.writer.write(fields, t_out)
+        files = state.extra.setdefault("fields_files", [])
+        if self.writer.path.name not in files:   # listed once it holds a field (not the mesh only)
+            files.append(self.writer.path.name)
         m = metrics.compute(state.problem)
         m["t"] = t_out
         state.extra["metrics"].append(m)
@@ -94,21 +104,29 @@ class Outputs:
 class Checkpoints:
     """A checkpoint at the start of a fresh run, every `every_steps` steps or `every_seconds`
     of wall time, and at the end whatever the outcome (after a failure: of the last good
-    state, named in the reason)."""
+    state, named in the reason). After a checkpoint that could not be written (a full disk)
+    no other is tried: the last complete one stays the one to restart from."""
 
     def __init__(self, outdir: Path, scene, every_steps: int, every_seconds: float, keep: int,
                  fresh: bool = True, segment: int = 0):
         self.outdir, self.scene, self.fresh, self.segment = outdir, scene, fresh, segment
         self.every_steps, self.every_seconds, self.keep = every_steps, every_seconds, keep
+        self.failed = None
 
     def write(self, state):
+        if self.failed:
+            return
         ex = state.extra
         meta = {"t": state.t, "dt": state.dt, "segment": self.segment, "scene": self.scene.as_dict(),
                 "counts": {**state.counts(), "bound_rejections": ex.get("bound_rejections", 0)},
                 "start_totals": ex["start_totals"], "ranks": state.comm.size,
                 "records": {"free_energy": ex.get("free_energy", []), "metrics": ex.get("metrics", []),
-                            "bounds_min": ex.get("bounds_min", {})}}
-        ex["last_checkpoint"] = str(checkpoint.write(state.problem, self.outdir, meta, keep=self.keep))
+                            "bounds_min": ex.get("bounds_min", {}), "segments": ex.get("segments", [])}}
+        try:
+            ex["last_checkpoint"] = str(checkpoint.write(state.problem, self.outdir, meta, keep=self.keep))
+        except IOFailure as e:
+            self.failed = str(e)
+            raise
         self.step, self.wall = state.ts.getStepNumber(), time.perf_counter()
 
     def start(self, state):
@@ -123,9 +141,13 @@ class Checkpoints:
             self.write(state)
 
     def finish(self, state):
-        self.write(state)
+        try:
+            self.write(state)
+        except IOFailure as e:   # the loop fails the run with this reason
+            raise IOFailure(f"{e}; last complete checkpoint: {state.extra.get('last_checkpoint')}") from None
         if state.status == "failed":
-            state.reason += f"; checkpoint of the last good state: {state.extra['last_checkpoint']}"
+            note = "last complete checkpoint" if self.failed else "checkpoint of the last good state"
+            state.reason += f"; {note}: {state.extra.get('last_checkpoint')}"
 
 
 class ProgressLog:
@@ -147,15 +169,25 @@ class ProgressLog:
 
 
 class Summary:
-    """summary.json: written at the start, at every output time (through Outputs) and at the end."""
+    """summary.json: written at the start, at every output time (through Outputs) and at the end.
+    fields_files lists the fields*.xdmf that hold at least one output time; segments, the first
+    run and each restart (t, step, ranks, and the scene values it changed)."""
 
     def __init__(self, outdir: Path, header: dict, wall0: float, prev_wall: float = 0.0):
         self.outdir, self.header, self.wall0, self.prev_wall = outdir, header, wall0, prev_wall
-        self.loop0 = None
+        self.loop0 = self.last = None
+        self.rank = 0
 
     def start(self, state):
         self.loop0 = time.perf_counter()
+        self.last, self.rank = None, state.comm.rank
+        collective.on_abort = self._abort
         self.write(state)
+
+    def _abort(self, reason):
+        """Before a rank ends the job (engine.collective.agree): the last summary, failed."""
+        if self.rank == 0 and self.last:
+            records.write_summary(self.outdir, {**self.last, "status": "failed", "reason": reason})
 
     def write(self, state, status=None):
         ex = state.extra
@@ -174,6 +206,7 @@ class Summary:
             "loop_time": now - self.loop0 if self.loop0 else 0.0,
             "conserved": {"start": start, "end": totals, "relative_drift": drift},
             "free_energy": ex.get("free_energy", []), "metrics": ex.get("metrics", []),
+            "fields_files": ex.get("fields_files", []), "segments": ex.get("segments", []),
             "last_checkpoint": ex.get("last_checkpoint"),
             "bounds_min": ex.get("bounds_min", {}),   # minimum over the nodes and the accepted steps
             "bound_rejections": ex.get("bound_rejections", 0),   # steps retried because they left the bounds
@@ -181,8 +214,12 @@ class Summary:
             "peak_memory_mib": {"max_rank": state.comm.allreduce(rss, op=MPI.MAX),
                                 "total": state.comm.allreduce(rss, op=MPI.SUM)},
         })
+        self.last = data
         records.write_summary(self.outdir, data, state.comm)
         return data
 
     def finish(self, state):
-        self.final = self.write(state, status=state.status)
+        try:
+            self.write(state, status=state.status)
+        finally:
+            collective.on_abort = None

@@ -40,11 +40,39 @@ def _init_petsc(petsc_args: list[str]) -> str | None:
     return "PETSc options after '--': " + (": ".join(body) if body else str(failure) or type(failure).__name__)
 
 
+def _rank() -> str:
+    """This process's rank in an mpirun ("0" without one), known before MPI starts."""
+    return os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0"))
+
+
+def _error(msg, prefix: str = "error") -> None:
+    """One line on stderr, from rank 0 only (an mpirun's ranks all reach the same error)."""
+    if _rank() == "0":
+        print(f"{prefix}: {msg}", file=sys.stderr, flush=True)
+
+
 def _petsc_failed(msg: str) -> int:
     """Report a failed PETSc start (once, from rank 0 of an mpirun); exit status 2."""
-    if os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0")) == "0":
-        print(f"error: {msg}", file=sys.stderr)
+    _error(msg)
     return 2
+
+
+def _find_checkpoint(path: str):
+    """engine.checkpoint.find on rank 0, its answer on every rank (FileNotFoundError: one line)."""
+    from mpi4py import MPI
+    from engine import checkpoint
+    comm, res = MPI.COMM_WORLD, None
+    if comm.rank == 0:
+        try:
+            res = checkpoint.find(path)
+        except FileNotFoundError as e:
+            res = str(e)
+        except OSError as e:
+            res = f"{path} cannot be read ({e})"
+    res = comm.bcast(res, root=0)
+    if isinstance(res, str):
+        raise FileNotFoundError(res)
+    return res
 
 
 def _check_output_dir(outdir: Path, key: str) -> None:
@@ -196,7 +224,7 @@ def main(argv=None) -> int:
                                         f"of model {' or '.join(offer)} (e.g. cavity)")
             return sc
         except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
+            _error(e)
             return None
 
     if args.command == "lsa":
@@ -208,7 +236,7 @@ def main(argv=None) -> int:
         try:
             _check_output_dir(out, "--output" if args.output else "output directory")
         except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
+            _error(e)
             return 2
         try:
             if args.phase_plane:
@@ -216,7 +244,7 @@ def main(argv=None) -> int:
             else:
                 lsa_cli.single(sc, out, args.quiet)
         except ValueError as e:
-            print(f"error: {e}", file=sys.stderr)
+            _error(e)
             return 2
         return 0
 
@@ -228,7 +256,7 @@ def main(argv=None) -> int:
             if args.output:
                 _check_output_dir(args.output, "--output")
         except scenes.SceneError as e:
-            print(f"error: {e}", file=sys.stderr)
+            _error(e)
             return 2
         failed = _init_petsc(petsc_args)
         if failed:
@@ -302,7 +330,7 @@ def main(argv=None) -> int:
         return 0
 
     # validate everything before importing PETSc or creating any output
-    petsc_started = False
+    petsc_started, skipped = False, []
     try:
         if args.restart:
             # engine.checkpoint imports dolfinx, which starts PETSc: start it first, with the
@@ -311,10 +339,11 @@ def main(argv=None) -> int:
             if failed:
                 return _petsc_failed(failed)
             petsc_started = True
-            from engine import checkpoint, records
+            from engine import records
             try:
-                ckpt = checkpoint.locate(args.restart)
-                data = scenes.from_resolved(records.read_meta(ckpt)["scene"])
+                ckpt, skipped = _find_checkpoint(args.restart)
+                stored = records.read_meta(ckpt)["scene"]
+                data = scenes.from_resolved(stored)
             except FileNotFoundError as e:
                 raise scenes.SceneError(f"--restart: {e}") from None
             except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
@@ -326,6 +355,12 @@ def main(argv=None) -> int:
                                             "mesh and settings; change solver.* keys with --set instead")
                 scenes._apply_set(data, key, value)
             sc = scenes.validate(data, source=f"checkpoint {ckpt}")
+            fixed, _ = scenes.restart_changes(stored, sc.as_dict())
+            if fixed:
+                raise scenes.SceneError(
+                    "--restart: a restart continues the checkpoint's physics and mesh; it cannot change " +
+                    ", ".join(f"{k} ({a!r} -> {b!r})" for k, (a, b) in fixed.items()) +
+                    " (start a new run for that; time.*, solver.* and checkpoint.* may change)")
             scenes.check_memory(sc)
             outdir = args.output or ckpt.parent.parent
         else:
@@ -333,18 +368,30 @@ def main(argv=None) -> int:
             outdir = args.output or Path("output") / sc.name
         _check_output_dir(outdir, "--output" if args.output else "output directory")
     except (scenes.SceneError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
+        _error(e)
         return 2
+    for line in skipped:   # a damaged newer checkpoint: one line each
+        _error(f"skipped {line}; restarting from {ckpt}", prefix="warning")
 
     failed = None if petsc_started else _init_petsc(petsc_args)
     if failed:
         return _petsc_failed(failed)
     from solver.run import RunFailure, run
     try:
-        return run(sc, outdir, restart=args.restart, quiet=args.quiet)
+        return run(sc, outdir, restart=str(ckpt) if args.restart else None, quiet=args.quiet)
     except RunFailure as e:
-        print(f"error: {e}", file=sys.stderr)
+        _error(e)
         return 1
+    except Exception:
+        # an error on some ranks only (a bug): the others may wait for them in a collective
+        # for ever; end them all rather than hang the job
+        from mpi4py import MPI
+        if MPI.COMM_WORLD.size == 1:
+            raise
+        import traceback
+        traceback.print_exc()
+        sys.stderr.flush()
+        MPI.COMM_WORLD.Abort(1)
 
 
 if __name__ == "__main__":

@@ -11,8 +11,9 @@ from pathlib import Path
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from engine import checkpoint, guards, output, records, recorders, stepping
+from engine import checkpoint, collective, guards, output, records, recorders, scene as scenes, stepping
 from engine.initial import initial_values, interpolate_fields, perturbation
+from engine.errors import IOFailure
 from engine.loop import RunFailure, RunState, advance
 from engine import mesh as meshes
 from engine.problem import build
@@ -29,19 +30,21 @@ class OutputLock:
 
     def __init__(self, outdir: Path, comm):
         self.comm, self.fd = comm, None
-        err = None
-        if comm.rank == 0:
-            outdir.mkdir(parents=True, exist_ok=True)
-            self.fd = os.open(outdir / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
-            try:
-                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                os.ftruncate(self.fd, 0)
-                os.write(self.fd, f"{os.getpid()}\n".encode())
-            except BlockingIOError:
-                err = f"output directory {outdir} is in use by another run; refusing to write into it"
-        err = comm.bcast(err, root=0)
-        if err:
-            raise RunFailure(err)
+        busy = collective.on_rank0(comm, f"output directory {outdir}", self._take, outdir)
+        if comm.bcast(busy, root=0):
+            raise RunFailure(f"output directory {outdir} is in use by another run; refusing to write into it")
+
+    def _take(self, outdir: Path) -> bool:
+        """True if another run holds the lock."""
+        outdir.mkdir(parents=True, exist_ok=True)
+        self.fd = os.open(outdir / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        os.ftruncate(self.fd, 0)
+        os.write(self.fd, f"{os.getpid()}\n".encode())
+        return False
 
     def release(self):
         if self.fd is not None:
@@ -50,14 +53,16 @@ class OutputLock:
             self.fd = None
 
 
+def _clear(outdir: Path) -> None:
+    for p in list(outdir.glob("fields*.xdmf")) + list(outdir.glob("fields*.h5")):
+        p.unlink()
+    shutil.rmtree(outdir / "checkpoints", ignore_errors=True)
+    for name in (records.SUMMARY, "scene.json", "free_energy.csv"):
+        (outdir / name).unlink(missing_ok=True)
+
+
 def _clear_previous_run(outdir: Path, comm) -> None:
-    if comm.rank == 0:
-        for p in list(outdir.glob("fields*.xdmf")) + list(outdir.glob("fields*.h5")):
-            p.unlink()
-        shutil.rmtree(outdir / "checkpoints", ignore_errors=True)
-        for name in (records.SUMMARY, "scene.json", "free_energy.csv"):
-            (outdir / name).unlink(missing_ok=True)
-    comm.barrier()
+    collective.on_rank0(comm, f"clearing the previous run in {outdir}", _clear, outdir)
 
 
 def run(scene: Scene, outdir: Path, restart: str | None = None, quiet: bool = False,
@@ -73,7 +78,10 @@ def run(scene: Scene, outdir: Path, restart: str | None = None, quiet: bool = Fa
 
 
 def _start_fresh(scene, outdir, comm):
-    _clear_previous_run(outdir, comm)
+    try:
+        _clear_previous_run(outdir, comm)
+    except IOFailure as e:
+        _setup_failed(scene, outdir, comm, str(e))
     try:
         problem = build(scene, comm)
         box = meshes.bounding_box(problem.mesh)
@@ -82,8 +90,16 @@ def _start_fresh(scene, outdir, comm):
         problem.solve_algebraic()
     except (RuntimeError, ValueError, PETSc.Error) as e:
         _setup_failed(scene, outdir, comm, f"set-up of the initial state failed: {e}")
-    extra = {"start_totals": problem.conserved(), "fields_files": ["fields.xdmf"]}
-    return problem, scene.time["t0"], scene.solver["dt0"], {}, 0, extra, 0.0
+    t0 = scene.time["t0"]
+    extra = {"start_totals": problem.conserved(), "fields_files": [],
+             "segments": [{"segment": 0, "t": t0, "step": 0, "ranks": comm.size, "changed": {}}]}
+    return problem, t0, scene.solver["dt0"], {}, 0, extra, 0.0
+
+
+def _segment_of(fields_file: str) -> int:
+    """0 for fields.xdmf, n for fields.rn.xdmf."""
+    stem = Path(fields_file).stem
+    return int(stem[len("fields.r"):]) if stem.startswith("fields.r") else 0
 
 
 def _start_from(scene, ckpt_path, outdir, comm, progress):
@@ -94,14 +110,18 @@ def _start_from(scene, ckpt_path, outdir, comm, progress):
     prev = records.read_summary(outdir) or {}
     segment = meta.get("segment", 0) + 1
     rec = meta.get("records", {})
-    t = meta["t"]
+    t, step = meta["t"], meta["counts"]["steps"]
+    _, changed = scenes.restart_changes(meta["scene"], scene.as_dict())
     extra = {"start_totals": meta["start_totals"],
              "free_energy": [r for r in rec.get("free_energy", prev.get("free_energy", [])) if r[0] <= t],
              "metrics": [m for m in rec.get("metrics", prev.get("metrics", [])) if m["t"] <= t],
              "bounds_min": dict(rec.get("bounds_min", prev.get("bounds_min", {}))),
-             "bound_rejections": meta["counts"].get("bound_rejections", 0),
-             "fields_files": list(prev.get("fields_files", ["fields.xdmf"])) + [f"fields.r{segment}.xdmf"]}
-    progress.message(f"restart from {ckpt} at t = {t:.6e} (step {meta['counts']['steps']}) on {comm.size} rank(s)")
+             "bound_rejections": meta["counts"].get("bound_rejections", 0), "last_checkpoint": str(ckpt),
+             # the files of the segments before this one (a killed later attempt is replaced)
+             "fields_files": [f for f in prev.get("fields_files", ["fields.xdmf"]) if _segment_of(f) < segment],
+             "segments": [g for g in rec.get("segments", []) if g["segment"] < segment] +
+                         [{"segment": segment, "t": t, "step": step, "ranks": comm.size, "changed": changed}]}
+    progress.message(f"restart from {ckpt} at t = {t:.6e} (step {step}) on {comm.size} rank(s)")
     return problem, t, meta["dt"], meta["counts"], segment, extra, prev.get("wall_time", 0.0)
 
 
@@ -112,8 +132,11 @@ def _run(scene, outdir, restart, quiet, comm, wall0) -> int:
     else:
         problem, t, dt, base, segment, extra, prev_wall = _start_from(scene, restart, outdir, comm, progress)
     fresh = restart is None
-    records.write_json(outdir / "scene.json", scene.as_dict(), comm)
-    writer = output.FieldWriter(comm, outdir / extra["fields_files"][-1], problem.mesh)
+    try:
+        records.write_json(outdir / "scene.json", scene.as_dict(), comm)
+    except IOFailure as e:
+        _setup_failed(scene, outdir, comm, str(e), fresh)
+    writer = output.FieldWriter(comm, outdir / ("fields.xdmf" if fresh else f"fields.r{segment}.xdmf"), problem.mesh)
 
     x = problem.create_vector()
     problem.get_state(x)
@@ -122,14 +145,14 @@ def _run(scene, outdir, restart, quiet, comm, wall0) -> int:
     except PETSc.Error as e:
         writer.close()
         _setup_failed(scene, outdir, comm, f"PETSc rejected the solver settings ([solver.petsc] or the "
-                                           f"command line; run with -help for the accepted values): {e}")
+                                           f"command line; run with -help for the accepted values): {e}", fresh)
     ts.setStepNumber(base.get("steps", 0))
     state = RunState(problem=problem, ts=ts, x=x, t=t, t_end=scene.time["t_end"], base=base, extra=extra)
 
     header = {"scene": scene.name, "model": scene.model, "parameters": scene.parameters,
               "energy_terms": scene.energy_terms, "scene_resolved": scene.as_dict(),
               "versions": output.versions(), "command": output.command_line(), "ranks": comm.size,
-              "output_dir": str(outdir), "fields_files": extra["fields_files"]}
+              "output_dir": str(outdir)}
     summary = recorders.Summary(outdir, header, wall0, prev_wall)
     cp = scene.checkpoint
     hooks = [
@@ -139,27 +162,34 @@ def _run(scene, outdir, restart, quiet, comm, wall0) -> int:
         recorders.Monitor(),
         recorders.EnergyLog(outdir / "free_energy.csv"),
         recorders.Outputs(writer, scene.output_times(), summary, fresh=fresh),
-        recorders.ProgressLog(progress),
     ]
     if scene.time["steady_tol"] > 0:
         hooks.append(guards.Steady(scene.time["steady_tol"], progress))
     hooks += [guards.MaxSteps(scene.solver["max_steps"]),
               recorders.Checkpoints(outdir, scene, cp["every_steps"], cp["every_seconds"], cp["keep"],
                                     fresh=fresh, segment=segment),
-              summary]
+              summary, recorders.ProgressLog(progress)]   # last: its report has the whole reason
     advance(state, hooks)
-    s = summary.final
-    progress.message(f"{state.status}: t = {state.t:.6e}, {s['steps']} steps ({s['rejected']} rejected), "
-                     f"{s['newton_iterations']} Newton iterations, {s['wall_time']:.1f} s; output in {outdir}")
+    c = state.counts()
+    progress.message(f"{state.status}: t = {state.t:.6e}, {c['steps']} steps ({c['rejected']} rejected), "
+                     f"{c['newton_iterations']} Newton iterations, {time.perf_counter() - wall0 + prev_wall:.1f} s; "
+                     f"output in {outdir}")
     ts.destroy()
     return state.code
 
 
-def _setup_failed(scene, outdir, comm, reason: str):
-    """A run that cannot start: a failed summary (no fields, no checkpoint), then RunFailure."""
-    records.write_summary(outdir, {
-        "scene": scene.name, "model": scene.model, "status": "failed", "reason": reason,
-        "t_final": scene.time["t0"], "steps": 0, "scene_resolved": scene.as_dict(),
-        "versions": output.versions(), "command": output.command_line(), "ranks": comm.size,
-        "last_checkpoint": None}, comm)
+def _setup_failed(scene, outdir, comm, reason: str, fresh: bool = True):
+    """A run (or a restart) that cannot start: a failed summary (no fields, no checkpoint of this
+    segment; a restart keeps what the previous summary had), then RunFailure on every rank."""
+    def write():
+        prev = {} if fresh else (records.read_summary(outdir) or {})
+        records.write_summary(outdir, {
+            "t_final": scene.time["t0"], "steps": 0, "last_checkpoint": None, "fields_files": [], **prev,
+            "scene": scene.name, "model": scene.model, "status": "failed", "reason": reason,
+            "scene_resolved": scene.as_dict(), "versions": output.versions(), "command": output.command_line(),
+            "ranks": comm.size})
+    try:
+        collective.on_rank0(comm, "", write)
+    except IOFailure as e:
+        reason += f"; summary.json not written: {e}"
     raise RunFailure(reason)
