@@ -1,13 +1,16 @@
 """How a run fails: a diagnosed failure keeps its last checkpoint and exits non-zero;
 SIGTERM writes a checkpoint and a summary before exiting; the run then restarts."""
+import contextlib
 import math
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import h5py
 import numpy as np
+import pytest
 
 from conftest import ROOT, SMALL, children as _children, run_cli, serial_only, solver_cmd, summary
 from engine import checkpoint, records
@@ -82,3 +85,123 @@ def test_bad_petsc_option_fails_cleanly(tmp_path):
     assert p.returncode == 1 and "Traceback" not in p.stderr
     s = summary(out)
     assert s["status"] == "failed" and "PETSc rejected the solver settings" in s["reason"]
+
+
+# ---- write errors on 2 ranks: a clean failure on every rank, never a hang (issue 14, items 1 and 5)
+
+TINY = ["cavity", "--preset", "fast", "--set", "mesh.cells=50", "--set", "time.t_end=1e-5", "--quiet"]
+
+API_RUN = """
+import sys
+from pathlib import Path
+from engine.scene import load
+from solver.run import RunFailure, run
+scene = load("cavity", ["preset=fast", "mesh.cells=50", "time.t_end=1e-5"])
+try:
+    run(scene, Path(sys.argv[1]), quiet=True)
+except RunFailure as e:
+    print("RunFailure:", e, flush=True)
+    sys.exit(3)
+"""
+
+
+def _errors(p):
+    return [ln for ln in p.stderr.splitlines() if ln.startswith("error: ")]
+
+
+def test_output_is_a_file_fails_on_every_rank(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("x\n")
+    # the command line refuses it before anything starts ...
+    p = run_cli("run", *TINY, "--output", str(afile), ranks=2, check=False, timeout=60)
+    assert p.returncode == 2 and len(_errors(p)) == 1 and "not a directory" in _errors(p)[0], p.stderr
+    # ... and engine-level: the lock's mkdir fails on rank 0, every rank raises RunFailure
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run(["mpirun", "-n", "2", sys.executable, "-c", API_RUN, str(afile)], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 3 and p.stdout.count("RunFailure: output directory") == 2, (p.stdout, p.stderr)
+    assert afile.read_text() == "x\n"
+
+
+def test_rank0_write_error_fails_cleanly_on_two_ranks(tmp_path):
+    """A file the run must replace is a directory: rank 0 cannot remove it (the set-up's clearing
+    of the previous run); every rank stops, one line, status failed in the summary."""
+    out = tmp_path / "out"
+    (out / "free_energy.csv").mkdir(parents=True)
+    p = run_cli("run", *TINY, "--output", str(out), ranks=2, check=False, timeout=60)
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert len(_errors(p)) == 1 and "free_energy.csv" in _errors(p)[0], p.stderr
+    s = summary(out)
+    assert s["status"] == "failed" and "free_energy.csv" in s["reason"]
+
+
+@contextlib.contextmanager
+def small_disk(path, free_bytes, size="1m"):
+    """A tmpfs of `size` at path, filled up to leave about free_bytes."""
+    path.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)]).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root, as inside run/env)")
+    try:
+        filler = path / "filler"
+        st = os.statvfs(path)
+        filler.write_bytes(b"\0" * (st.f_bavail * st.f_frsize - free_bytes))
+        yield filler
+    finally:
+        subprocess.run(["umount", "-l", str(path)])
+
+
+CAVITY = ["cavity", "--preset", "fast", "--set", "time.t_end=0.002", "--quiet"]
+FULL = {   # where the disk fills up: free bytes at the start, settings
+    "checkpoint": (474 * 1024, ["--set", "checkpoint.every_steps=20"]),
+    "fields": (504 * 1024, ["--set", "checkpoint.every_steps=0", "--set", "checkpoint.every_seconds=0",
+                            "--set", "time.output_times=[]", "--set", "time.spacing=linear",
+                            "--set", "time.outputs=40"]),
+}
+
+
+@pytest.mark.parametrize("where", list(FULL))
+def test_full_disk_fails_cleanly_and_keeps_last_checkpoint(tmp_path, where):
+    free, sets = FULL[where]
+    with small_disk(tmp_path / "disk", free) as filler:
+        out = tmp_path / "disk" / "out"
+        p = run_cli("run", *CAVITY, *sets, "--output", str(out), ranks=2, check=False, timeout=90)
+        assert p.returncode == 1 and "Traceback" not in p.stderr, (p.stdout, p.stderr)
+        assert p.stdout.count("run failed: ") == 1 and "disk full" in p.stdout
+        s = summary(out)
+        assert s["status"] == "failed" and "disk full" in s["reason"] and str(out) in s["reason"], s["reason"]
+        assert not list(out.rglob("*.tmp")), list(out.rglob("*.tmp"))
+        last = checkpoint.locate(out)
+        assert checkpoint.check(last) is None and str(last) in s["reason"]
+        filler.unlink()   # room again: the last complete checkpoint continues the run
+        run_cli("run", "--restart", str(out), "--set", "time.t_end=3e-4", "--set", "time.outputs=2",
+                "--quiet", timeout=90)
+        s = summary(out)
+        assert s["status"] == "completed" and s["segments"][-1]["t"] == records.read_meta(last)["t"]
+
+
+STUCK = """
+from mpi4py import MPI
+from engine import collective
+collective.STUCK_SECONDS = 1.0
+collective.on_abort = lambda reason: print("on_abort:", reason, flush=True)
+comm = MPI.COMM_WORLD
+
+def write():
+    if comm.rank == 0:
+        raise OSError(28, "No space left on device", "/x/state.bp/data.0")
+    comm.recv(source=0)   # left waiting for the failed rank, as in ADIOS2's aggregator
+
+collective.agree(comm, "writing checkpoint", write)
+"""
+
+
+def test_collective_write_that_strands_other_ranks_aborts():
+    """The last resort: a rank whose write failed while the others stay inside the library ends
+    the job (after the run's last summary, on_abort) instead of waiting for them for ever."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.time()
+    p = subprocess.run(["mpirun", "-n", "2", sys.executable, "-c", STUCK], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode != 0 and time.time() - t0 < 30
+    assert "on_abort: writing checkpoint: disk full: No space left on device: /x/state.bp/data.0" in p.stdout
+    assert [ln for ln in p.stderr.splitlines() if ln.startswith("error: writing checkpoint: disk full")]

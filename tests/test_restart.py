@@ -83,3 +83,116 @@ def test_concurrent_runs_refused(tmp_path):
     finally:
         p.wait()
     assert summary(out)["status"] == "completed"
+
+
+# ---- damaged checkpoints, restarts that would change the physics, empty segments (issue 14)
+
+SMALL_CAVITY = ["cavity", "--preset", "fast", "--set", "mesh.cells=100", "--set", "time.t_end=0.0002",
+                "--set", "checkpoint.every_steps=10", "--set", "checkpoint.keep=3", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """A completed 1-rank cavity run with three checkpoints (steps 10, 20 and the last)."""
+    out = tmp_path_factory.mktemp("small") / "run"
+    run_cli("run", *SMALL_CAVITY, "--output", str(out), timeout=120)
+    return out
+
+
+def _copy(src, dst):
+    shutil.copytree(src, dst)
+    (dst / ".lock").unlink(missing_ok=True)
+    return dst
+
+
+def _steps(out):
+    return sorted(p for p in (out / "checkpoints").glob("step-*"))
+
+
+def _damage(ckpt, kind):
+    bp = ckpt / "state.bp"
+    if kind == "truncated data":
+        os.truncate(bp / "data.0", (bp / "data.0").stat().st_size // 2)
+    elif kind == "random data":       # same size, other bytes: only the checksum tells
+        (bp / "data.0").write_bytes(os.urandom((bp / "data.0").stat().st_size))
+    elif kind == "empty md.0":
+        os.truncate(bp / "md.0", 0)
+    elif kind == "bad meta.json":
+        (ckpt / "meta.json").write_text('{"t": 0.1, ')
+    elif kind == "missing state.bp":
+        shutil.rmtree(bp)
+    elif kind == "latest names a missing step":
+        shutil.rmtree(ckpt)
+
+
+KINDS = ["truncated data", "random data", "empty md.0", "bad meta.json", "missing state.bp",
+         "latest names a missing step"]
+WHY = {"truncated data": "bytes", "random data": "checksum", "empty md.0": "md.0", "bad meta.json": "meta.json",
+       "missing state.bp": "state.bp is missing", "latest names a missing step": "latest names"}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_damaged_checkpoint_skipped_for_newest_intact(small_run, tmp_path, kind):
+    out = _copy(small_run, tmp_path / "run")
+    newest, previous = _steps(out)[-1], _steps(out)[-2]
+    assert checkpoint.check(newest) is None and checkpoint.locate(out) == newest
+    _damage(newest, kind)
+    assert checkpoint.check(newest) is not None or kind == "latest names a missing step"
+    found, skipped = checkpoint.find(out)
+    assert found == previous and len(skipped) == 1 and WHY[kind] in skipped[0], skipped
+
+
+def test_restart_from_truncated_checkpoint_falls_back(small_run, tmp_path):
+    """The reader would hang on a truncated data.0 (issue 14, item 2): it is never opened."""
+    out = _copy(small_run, tmp_path / "run")
+    newest, previous = _steps(out)[-1], _steps(out)[-2]
+    os.truncate(newest / "state.bp" / "data.0", 5000)
+    p = run_cli("run", "--restart", str(out), "--quiet", ranks=2, timeout=60)
+    warn = [ln for ln in p.stderr.splitlines() if ln.startswith("warning: skipped")]
+    assert len(warn) == 1 and newest.name in warn[0] and "5000 bytes" in warn[0] and previous.name in warn[0]
+    s = summary(out)
+    assert s["status"] == "completed" and s["t_final"] == pytest.approx(2e-4, rel=1e-12)
+    assert s["segments"][-1]["step"] == int(previous.name.split("-")[1]) and s["segments"][-1]["ranks"] == 2
+
+
+def test_restart_without_intact_checkpoint_refused(small_run, tmp_path):
+    out = _copy(small_run, tmp_path / "run")
+    for c in _steps(out):
+        os.truncate(c / "state.bp" / "md.0", 0)
+    p = run_cli("run", "--restart", str(out), "--quiet", check=False, timeout=60)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1 and "no intact checkpoint" in lines[0], p.stderr
+
+
+def test_restart_of_completed_run_adds_no_empty_segment(small_run, tmp_path):
+    """A segment that writes no output time leaves no fields.rN file and is not listed."""
+    out = _copy(small_run, tmp_path / "run")
+    run_cli("run", "--restart", str(out), "--quiet", timeout=60)
+    s = summary(out)
+    assert s["status"] == "completed" and s["fields_files"] == ["fields.xdmf"]
+    assert not list(out.glob("fields.r*"))
+    t, x, v = fields.read(out, "phi_g")
+    assert len(t) == 2 and v.shape == (2, 101)
+
+
+@pytest.mark.parametrize("change, key", [("D=3", "parameters.D"), ("mesh.cells=2000", "mesh.cells"),
+                                         ("Gamma1=3e-4", "parameters.Gamma1"), ("initial.seed=9", "initial.seed")])
+def test_restart_refuses_physics_and_mesh_changes(small_run, change, key):
+    before = (small_run / "summary.json").read_text()
+    p = run_cli("run", "--restart", str(small_run), "--set", change, "--quiet", check=False, timeout=60)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1 and key in lines[0] and "Traceback" not in p.stderr, p.stderr
+    assert (small_run / "summary.json").read_text() == before
+
+
+def test_restart_numerics_recorded_per_segment(small_run, tmp_path):
+    out = _copy(small_run, tmp_path / "run")
+    run_cli("run", "--restart", str(out), "--set", "time.t_end=0.0003", "--set", "solver.rtol=2e-3",
+            "--quiet", timeout=60)
+    s = summary(out)
+    assert s["status"] == "completed" and s["t_final"] == pytest.approx(3e-4)
+    first, second = s["segments"]
+    assert first["segment"] == 0 and first["t"] == 0.0 and first["changed"] == {}
+    assert second["segment"] == 1 and second["t"] == pytest.approx(2e-4) and second["step"] > 0
+    assert second["changed"] == {"solver.rtol": [1e-3, 2e-3], "time.t_end": [2e-4, 3e-4]}
+    assert s["fields_files"] == ["fields.xdmf", "fields.r1.xdmf"]
