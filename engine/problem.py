@@ -266,7 +266,10 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     for name, expr in forms.outputs.items():
         fn = dolfinx.fem.Function(V1, name=name)
         problem.outputs[name] = (fn, dolfinx.fem.Expression(expr, V1.element.interpolation_points()))
-    Vk = dolfinx.fem.functionspace(mesh, el)                 # bounds at every node of the unknowns
+    # bounds at every node of the unknowns (of the highest-degree element: where the nodal rule evaluates)
+    top = max(degree + model.elements.get(f, ("scalar", 0))[1] for f in model.fields)
+    Vk = dolfinx.fem.functionspace(mesh, basix.ufl.element("Lagrange", mesh.basix_cell(), top,
+                                                           basix.LagrangeVariant.gll_warped))
     for name, expr in forms.positive.items():
         fn = dolfinx.fem.Function(Vk, name=name)
         problem.positivity[name] = (fn, dolfinx.fem.Expression(expr, Vk.element.interpolation_points()))

@@ -59,6 +59,9 @@ PARAMETERS = {
     "kappa_c": (_gt(0), "cohesion kappa_c"),
     "Lambda_d": (_ge(0), "damage length Lambda_d = l_d^2/L^2"),
     "Q0": (_ANY, "imposed mixture flux Q_0"),
+    # poromechanics: where the inflow Q0 enters the left face (not in the paper: its flow is 1D)
+    "inlet_y": (_ANY, "centre y of the inlet on the left face"),
+    "inlet_width": (_gt(0), "width of the inlet on the left face"),
     # PFHub benchmark 1 (cahn-hilliard model), the benchmark's own names
     "rho_s": (_gt(0), "height of the double well rho_s"),
     "c_alpha": (_ANY, "composition of the alpha phase c_alpha"),

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from petsc4py import PETSc
 
+from engine import bounds
+
 DEFAULT_OPTIONS = {
     "ts_adapt_type": "basic",
     "ts_adapt_scale_solve_failed": 0.25,
@@ -136,8 +138,13 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     ts.setTolerances(rtol=rtol, atol=atol)
     ts.setFromOptions()
     set_fieldsplits(problem, ts.getSNES().getKSP().getPC())
+    checks = []
     if problem.model.bounds and s["project_bounds"]:
-        ts.getSNES().setLineSearchPreCheck(projected_step(problem))
+        checks.append(projected_step(problem))
+    if problem.model.safe_step and problem.positivity:
+        checks.append(admissible_step(problem))
+    if checks:
+        ts.getSNES().setLineSearchPreCheck(lambda x, y: [c(x, y) for c in checks] and None)
     ts.setSolution(x)
     return ts
 
@@ -155,6 +162,28 @@ def projected_step(problem):
         xa, ya = x.getArray(readonly=True), y.getArray()
         for dofs, lo, hi in ranges:
             ya[dofs] = xa[dofs] - np.clip(xa[dofs] - ya[dofs], lo, hi)
+    return precheck
+
+
+def admissible_step(problem, shrink: float = 0.5, tries: int = 40):
+    """Newton pre-check: shorten the whole step (its direction kept) until every positive
+    quantity of the model (e.g. det(I - grad u_s), phi_l, phi_s) stays positive at the nodes
+    where the forms evaluate it, so that no iterate leaves the domain of the logarithms."""
+    trial = problem.create_vector()
+
+    def precheck(x, y):
+        lam = 1.0
+        for _ in range(tries):
+            x.copy(trial)
+            trial.axpy(-lam, y)
+            problem.set_state(trial)
+            low = min((m for m, _ in bounds.minima(problem).values()), default=1.0)
+            if low > 0:
+                break
+            lam *= shrink
+        problem.set_state(x)
+        if lam < 1.0:
+            y.scale(lam)
     return precheck
 
 

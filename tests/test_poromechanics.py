@@ -171,3 +171,53 @@ def test_linear_consolidation(dim):
     assert amp / A < 0.65                        # it did decay
     assert pb.free_energy() < E0
     assert abs(pb.conserved()["solid"] / solid0 - 1) < 1e-9
+
+
+# --- the 2D strip against the 1D compaction scene ---------------------------------------------
+STEADY = ["Gamma2=1e-3", "time.outputs=4"]
+
+
+@pytest.fixture(scope="module")
+def strip_runs(tmp_path_factory):
+    from solver.run import run
+    comm = MPI.COMM_WORLD
+    base = comm.bcast(str(tmp_path_factory.mktemp("strip")) if comm.rank == 0 else None, root=0)
+    one = scene.load("compaction", STEADY + ["mesh.cells=200"])
+    two = scene.load("compaction-2d", STEADY + ["mesh.cells=[200, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.005]]"])
+    assert run(one, f"{base}/1d", quiet=True, comm=comm) == 0
+    assert run(two, f"{base}/2d", quiet=True, comm=comm) == 0
+    return base
+
+
+def test_strip_steady_state_equals_1d(strip_runs):
+    """compaction-2d on a 200 x 1 strip (rollers) reaches the steady state of the 1D compaction
+    scene (model liquid-solid, phi and d unknowns, no u_s): the profile to the 1D model's own
+    mesh-convergence scale (200 against 800 cells: 1.7e-4 at t = 0.3; the elements differ: P2
+    here), the packing edge and the RMS against the sharp-interface solution within 5 %."""
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    s1, s2 = records.read_summary(f"{strip_runs}/1d"), records.read_summary(f"{strip_runs}/2d")
+    assert s1["status"] == s2["status"] == "completed"
+    assert "steady state" in s2["reason"]
+    m1, m2 = s1["metrics"][-1], s2["metrics"][-1]
+    print(f"1D: {m1['rms_sharp_interface']:.5f}, delta {m1['delta']:.5f}; strip: {m2['rms_sharp_interface']:.5f}, "
+          f"delta {m2['delta']:.5f}")
+    assert abs(m2["rms_sharp_interface"] / m1["rms_sharp_interface"] - 1) < 0.05
+    assert abs(m2["delta"] - m1["delta"]) < 5e-3                       # 1D: 0.1724, strip 0.1708
+    t1, x1, v1 = fields.read(f"{strip_runs}/1d", "phi")
+    t2, x2, v2 = fields.read(f"{strip_runs}/2d", "phi")
+    bottom = np.isclose(x2[:, 1], 0.0)
+    np.testing.assert_allclose(v2[:, bottom], v2[:, ~bottom], atol=1e-9)   # uniform across the strip
+    diff = np.max(np.abs(v2[-1, bottom] - np.interp(x2[bottom, 0], x1, v1[-1])))
+    print(f"steady phi: max |strip - 1D| = {diff:.2e}")
+    assert diff < 0.02                    # at the diffuse edge; elsewhere far smaller
+    away = np.abs(x2[bottom, 0] - m1["delta"]) > 0.1
+    assert np.max(np.abs(v2[-1, bottom][away] - np.interp(x2[bottom, 0][away], x1, v1[-1]))) < 2e-3
+
+
+def test_strip_conserves_solid(strip_runs):
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    s = records.read_summary(f"{strip_runs}/2d")
+    print(s["conserved"])
+    assert abs(s["conserved"]["relative_drift"]["solid"]) < 1e-8

@@ -70,6 +70,7 @@ class Model:
     # directions and components beyond the mesh dimension are skipped
     dirichlet: Sequence[tuple] = ()
     boundary: bool = False                     # build() takes ds=, the measure of the tagged faces
+    safe_step: bool = False                    # Newton steps shortened to keep the positive quantities > 0
 
     def forms(self, u, u_t, v, p, terms=None, potentials="derived", ds=None) -> Forms:
         if potentials not in self.potentials:

@@ -27,8 +27,9 @@ on the 1D compaction (200 cells, Gamma2 = 1e-3): Newton stagnates at residuals 1
 the damage switches on (the eliminated energy softens within W+ ~ kappa_c = 1e-8) and the run
 fails at t = 1.9e-3 with every line search; with d a field it runs to steady state.
 
-Boundaries (flow along x, the compaction of Fig. FDD): liquid enters at the left face with the
-flux Q0 (w_l.n = -Q0), the right face is drained (mu_l = 0); the solid does not move on the
+Boundaries (flow along x, the compaction of Fig. FDD): liquid enters through the left face
+with the flux Q0 (w_l.n = -Q0) where |y - inlet_y| <= inlet_width/2 (the whole face in 1D and
+for a wide inlet; elsewhere the left face is impermeable), the right face is drained (mu_l = 0); the solid does not move on the
 left and right faces (u_s = 0) and slides on the others (rollers: u_s.n = 0); periodic
 directions have no faces.
 """
@@ -64,7 +65,7 @@ def build(u, u_t, v, p, terms, ds):
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,), dxn) \
         + (nu_l * inner(ufl.diff(g, G), dG) + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
-        + inner(v_s + w_l, grad(q)) * dxn + p["Q0"] * q * ds(TAGS["left"]) \
+        + inner(v_s + w_l, grad(q)) * dxn + p["Q0"] * inlet(domain, p) * q * ds(TAGS["left"]) \
         + weak_derivative(f, D, Gd, e, dxn)
     x = ufl.SpatialCoordinate(domain)
     J = ufl.det(eulerian.deformation(G))
@@ -76,6 +77,15 @@ def build(u, u_t, v, p, terms, ds):
                  totals={"solid": (1 - phi) * dxn, "liquid": phi * dxn},
                  outputs=outputs,
                  positive={"phi_l": phi, "phi_s": 1 - phi, "det_F_inv": ufl.det(eulerian.inverse_gradient(G))})
+
+
+def inlet(domain, p):
+    """1 on the inlet of the left face (|y - inlet_y| <= inlet_width/2), 0 elsewhere; the whole
+    face in 1D."""
+    x = ufl.SpatialCoordinate(domain)
+    if ufl.shape(x)[0] == 1:
+        return 1.0
+    return ufl.conditional(ufl.le(abs(x[1] - p["inlet_y"]), p["inlet_width"] / 2), 1.0, 0.0)
 
 
 def initial(p, init, eta):
@@ -98,12 +108,13 @@ FIELDSPLIT = {"pc_fieldsplit_type": "multiplicative",
 MODEL = Model(
     name="poromechanics", fields=("u_s", "phi", "nu_l", "mu_l", "d"), algebraic=("phi", "nu_l", "mu_l", "d"),
     terms=("elastic", "damage", "interface"),
-    parameters=("phi0", "Theta", "D", "varsigma", "Gamma2", "kappa_c", "Lambda_d", "Q0"),
+    parameters=("phi0", "Theta", "D", "varsigma", "Gamma2", "kappa_c", "Lambda_d", "Q0",
+                "inlet_y", "inlet_width"),
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3),
     splits={"mech": ("u_s",), "transport": ("phi", "nu_l", "mu_l"), "damage": ("d",)},
     fieldsplit_options=FIELDSPLIT,
     columns=("delta", "phi_at_1", "rms_sharp_interface", "d_max"), ensemble_figure="compaction",
-    elements={"u_s": ("vector", 1)},
+    elements={"u_s": ("vector", 1), "phi": ("scalar", 1), "nu_l": ("scalar", 1), "d": ("scalar", 1)},
     dirichlet=(("u_s", None, ("left", "right")), ("u_s", 1, ("bottom", "top")), ("u_s", 2, ("back", "front")),
                ("mu_l", None, ("right",))),
-    boundary=True)
+    boundary=True, safe_step=True)
