@@ -33,8 +33,11 @@ def _triangles(cells: np.ndarray) -> np.ndarray:
 def fields2d(outdir: Path, names=None, times=None, max_frames: int = 4) -> Path:
     """A 2D run's fields at up to max_frames output times (columns), one field per row."""
     outdir = Path(outdir)
-    names = names or [n for n in fields.names(outdir) if not n.startswith("nu_") and n not in ("mu", "phi_l")]
+    written = fields.names(outdir)
+    names = names or [n for n in written if not n.startswith(("nu_", "mu", "X_", "w_")) and n != "phi_l"]
     t, x, _, cells = fields.read(outdir, names[0], with_cells=True)
+    # the skeleton's reference coordinates X = x - u_s as contour lines: the deformed grid
+    grid = [fields.read(outdir, f"X_{a}")[2] for a in (0, 1)] if {"X_0", "X_1"} <= set(written) else None
     idx = np.unique(np.linspace(0, len(t) - 1, min(max_frames, len(t))).round().astype(int)) \
         if times is None else [int(np.argmin(abs(t - s))) for s in times]
     tri = _triangles(cells)
@@ -44,6 +47,11 @@ def fields2d(outdir: Path, names=None, times=None, max_frames: int = 4) -> Path:
         lo, hi = float(v.min()), float(v.max())
         for ax, i in zip(row, idx):
             im = ax.tripcolor(x[:, 0], x[:, 1], tri, v[i], shading="gouraud", vmin=lo, vmax=hi, cmap="RdBu_r")
+            if grid is not None:
+                for a, X in enumerate(grid):
+                    lo_a, hi_a = float(x[:, a].min()), float(x[:, a].max())
+                    ax.tricontour(x[:, 0], x[:, 1], tri, X[i], levels=np.linspace(lo_a, hi_a, 21)[1:-1],
+                                  colors="k", linewidths=0.35)
             ax.set_aspect("equal"), ax.set_xticks([]), ax.set_yticks([])
             ax.set_title(f"{LABELS.get(name, name)}, t = {t[i]:.3g}", fontsize=9)
         fig.colorbar(im, ax=row.tolist(), shrink=0.8)

@@ -221,3 +221,36 @@ def test_strip_conserves_solid(strip_runs):
     s = records.read_summary(f"{strip_runs}/2d")
     print(s["conserved"])
     assert abs(s["conserved"]["relative_drift"]["solid"]) < 1e-8
+
+
+# --- a genuinely 2D run: the inlet scene on a coarse mesh, 1 and 2 ranks ----------------------
+INLET = ["inlet-2d", "--set", "mesh.cells=[8, 8]", "--set", "time.t_end=0.3", "--set", "time.outputs=3",
+         "--set", "solver.rtol=1e-5", "--set", "solver.atol=1e-5", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def inlet_runs(tmp_path_factory):
+    from conftest import run_cli
+    base = tmp_path_factory.mktemp("inlet")
+    for ranks in (None, 2):
+        run_cli("run", *INLET, "--output", str(base / f"r{ranks or 1}"), ranks=ranks)
+    return base
+
+
+def test_inlet_serial_equals_two_ranks_and_conserves(inlet_runs):
+    from conftest import summary
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("starts its own processes")
+    s1, s2 = summary(inlet_runs / "r1"), summary(inlet_runs / "r2")
+    assert s1["status"] == s2["status"] == "completed"
+    assert abs(s1["conserved"]["relative_drift"]["solid"]) < 1e-9
+    for name in ("phi_s", "d", "X_0", "X_1"):
+        t1, x1, v1 = fields.read(inlet_runs / "r1", name)
+        t2, x2, v2 = fields.read(inlet_runs / "r2", name)
+        np.testing.assert_allclose(x1, x2, atol=1e-12)
+        change, diff = np.max(np.abs(v1[-1] - v1[0])), np.max(np.abs(v1 - v2))
+        print(f"{name}: 1 vs 2 ranks {diff:.1e} (change {change:.2e})")
+        assert diff < 1e-8 and change > 1e-3
+    t, x, phi_s = fields.read(inlet_runs / "r1", "phi_s")
+    inlet = np.argmin(np.hypot(x[:, 0], x[:, 1] - 0.5))
+    assert phi_s[-1][inlet] < 0.35 < phi_s[0][inlet]    # the packing opens at the inlet

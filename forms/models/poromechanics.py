@@ -68,7 +68,7 @@ def build(u, u_t, v, p, terms, ds):
         + inner(v_s + w_l, grad(q)) * dxn + p["Q0"] * inlet(domain, p) * q * ds(TAGS["left"]) \
         + weak_derivative(f, D, Gd, e, dxn)
     x = ufl.SpatialCoordinate(domain)
-    J = ufl.det(eulerian.deformation(G))
+    J = (1 - p["phi0"]) / (1 - phi)      # = det F by the constraint; continuous, unlike det F itself
     outputs = {"phi": phi, "phi_s": 1 - phi, "d": d, "J": J, "mu_l": mu_l,
                "w_l_x": inner(w_l, e_x)}
     for i in range(ufl.shape(us)[0]):     # the solid's reference coordinates: deformed grid lines
@@ -113,7 +113,7 @@ MODEL = Model(
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3),
     splits={"mech": ("u_s",), "transport": ("phi", "nu_l", "mu_l"), "damage": ("d",)},
     fieldsplit_options=FIELDSPLIT,
-    columns=("delta", "phi_at_1", "rms_sharp_interface", "d_max"), ensemble_figure="compaction",
+    columns=("delta", "phi_at_1", "rms_sharp_interface", "d_max"), 
     elements={"u_s": ("vector", 1), "phi": ("scalar", 1), "nu_l": ("scalar", 1), "d": ("scalar", 1)},
     dirichlet=(("u_s", None, ("left", "right")), ("u_s", 1, ("bottom", "top")), ("u_s", 2, ("back", "front")),
                ("mu_l", None, ("right",))),
