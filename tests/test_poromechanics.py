@@ -11,6 +11,7 @@ import pytest
 import ufl
 from mpi4py import MPI
 
+from conftest import run_cli, serial_only, summary
 from engine import fields, records, scene
 from forms import energy, eulerian
 from forms.uniaxial import effective_stress, uniaxial_state
@@ -230,17 +231,14 @@ INLET = ["inlet-2d", "--set", "mesh.cells=[8, 8]", "--set", "time.t_end=0.3", "-
 
 @pytest.fixture(scope="module")
 def inlet_runs(tmp_path_factory):
-    from conftest import run_cli
     base = tmp_path_factory.mktemp("inlet")
     for ranks in (None, 2):
         run_cli("run", *INLET, "--output", str(base / f"r{ranks or 1}"), ranks=ranks)
     return base
 
 
+@serial_only
 def test_inlet_serial_equals_two_ranks_and_conserves(inlet_runs):
-    from conftest import summary
-    if MPI.COMM_WORLD.size > 1:
-        pytest.skip("starts its own processes")
     s1, s2 = summary(inlet_runs / "r1"), summary(inlet_runs / "r2")
     assert s1["status"] == s2["status"] == "completed"
     assert abs(s1["conserved"]["relative_drift"]["solid"]) < 1e-9
