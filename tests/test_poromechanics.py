@@ -252,3 +252,52 @@ def test_inlet_serial_equals_two_ranks_and_conserves(inlet_runs):
     t, x, phi_s = fields.read(inlet_runs / "r1", "phi_s")
     inlet = np.argmin(np.hypot(x[:, 0], x[:, 1] - 0.5))
     assert phi_s[-1][inlet] < 0.35 < phi_s[0][inlet]    # the packing opens at the inlet
+
+
+@serial_only
+def test_inlet_kill9_restart_on_one_rank(inlet_runs, tmp_path):
+    """kill -9 of a 2-rank inlet-2d run after a checkpoint, restart on 1 rank: the vector field
+    u_s and the Q2/Q1 fields come back from the checkpoint and the run ends where the unbroken
+    one does (to the time tolerance: the restart begins a new BDF history)."""
+    from conftest import kill_after_checkpoint
+    out = tmp_path / "killed"
+    args = INLET + ["--set", "checkpoint.every_steps=5"]
+    kill_after_checkpoint(args, out, min_step=10, ranks=2)
+    run_cli("run", *args, "--output", str(out), "--restart", str(out))
+    s = summary(out)
+    assert s["status"] == "completed"
+    assert len(s["segments"]) == 2
+    for name in ("phi_s", "X_0"):
+        t1, x1, v1 = fields.read(inlet_runs / "r1", name)
+        t2, x2, v2 = fields.read(out, name)
+        np.testing.assert_allclose(t1[-1], t2[-1])
+        diff = np.max(np.abs(v1[-1] - v2[-1]))
+        print(f"{name}: restarted vs unbroken {diff:.1e}")
+        assert diff < 1e-3
+
+
+def test_column_3d_equals_1d(tmp_path_factory):
+    """compaction-3d on a 20 x 1 x 1 column (rollers on the four long faces) = the same model on
+    an interval with 20 cells: the 3D kinematics (3 x 3 F, the 3D split) reduce to the 1D ones;
+    the solution is uniform across the column, and equal to the 1D one to the time tolerance
+    (the time-error norm counts the transverse components of u_s, which are zero, so the step
+    sequences differ)."""
+    from solver.run import run
+    comm = MPI.COMM_WORLD
+    base = comm.bcast(str(tmp_path_factory.mktemp("column")) if comm.rank == 0 else None, root=0)
+    sets = ["Gamma2=1e-2", "time.t_end=0.05", "time.outputs=2", "solver.rtol=1e-6", "solver.atol=1e-6"]
+    box = scene.load("compaction-3d", sets + ["mesh.cells=[20, 1, 1]", "mesh.domain=[[0, 1], [0, 0.05], [0, 0.05]]"])
+    line = scene.load("compaction-3d", sets + ["mesh.cells=20", "mesh.domain=[0, 1]"])
+    assert run(box, f"{base}/3d", quiet=True, comm=comm) == 0
+    assert run(line, f"{base}/1d", quiet=True, comm=comm) == 0
+    if comm.rank != 0:
+        return
+    t1, x1, v1 = fields.read(f"{base}/1d", "phi")
+    t3, x3, v3 = fields.read(f"{base}/3d", "phi")
+    corner = np.isclose(x3[:, 1], 0) & np.isclose(x3[:, 2], 0)
+    for other in ((0.05, 0), (0, 0.05), (0.05, 0.05)):
+        o = np.isclose(x3[:, 1], other[0]) & np.isclose(x3[:, 2], other[1])
+        np.testing.assert_allclose(v3[:, o], v3[:, corner], atol=1e-10)
+    change, diff = np.max(np.abs(v1[-1] - v1[0])), np.max(np.abs(v3[-1, corner] - v1[-1]))
+    print(f"3D column vs 1D: {diff:.1e} (change {change:.2e})")
+    assert change > 1e-2 and diff < 5e-5     # measured 6.4e-6 at the time tolerance 1e-6, 5.4e-7 at 1e-8
