@@ -99,3 +99,24 @@ def kill_after_checkpoint(scene_args, outdir, min_step, timeout=120, ranks=2):
 @pytest.fixture
 def tmp_out(tmp_path):
     return tmp_path
+
+
+def jacobian_eigenvalues(pb):
+    """Finite eigenvalues s of -J_u v = s J_ut v of a built problem at its current state (dense;
+    J_u the Jacobian at shift 0, J_ut its shift coefficient): the growth rates of the linearised
+    discrete system, sorted."""
+    import numpy as np
+    import scipy.linalg
+    x = pb.create_vector()
+    pb.get_state(x)
+    A = pb.create_matrix()
+
+    def jac(shift):
+        pb.ijacobian(None, 0.0, x, x * 0, shift, A, A)
+        return A.convert("dense").getDenseArray().copy()
+    Ju = jac(0.0)
+    Jt = jac(1.0) - Ju
+    alpha, beta = scipy.linalg.eigvals(-Ju, Jt, homogeneous_eigvals=True)
+    finite = np.abs(beta) > 1e-10 * np.abs(alpha).clip(1e-300)
+    return np.sort((alpha[finite] / beta[finite]).real)
+

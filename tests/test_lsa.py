@@ -14,10 +14,10 @@ shrinks with the tolerance (n = 9: 2.5e-4, 7.8e-5, 4.2e-5 at 1e-9, 1e-10, 1e-11;
 the continuum s(k) differs by 0.26 % (n = 9) and 18 % (n = 20) at 128 cells."""
 import numpy as np
 import pytest
-import scipy.linalg
 from mpi4py import MPI
 
 from analysis import lsa
+from conftest import jacobian_eigenvalues
 from engine import scene, stepping
 from engine.initial import interpolate_fields
 from engine.problem import build
@@ -42,19 +42,7 @@ def k_h(n, cells):
 def test_lsa_equals_jacobian_eigenvalues():
     N = 64
     sc, pb = base_problem(N)
-    x = pb.create_vector()
-    pb.get_state(x)
-    A = pb.create_matrix()
-
-    def jac(shift):
-        pb.ijacobian(None, 0.0, x, x * 0, shift, A, A)
-        return A.convert("dense").getDenseArray().copy()
-
-    Ju = jac(0.0)
-    Jt = jac(1.0) - Ju
-    alpha, beta = scipy.linalg.eigvals(-Ju, Jt, homogeneous_eigvals=True)
-    finite = np.abs(beta) > 1e-10 * np.abs(alpha)
-    s = np.sort((alpha[finite] / beta[finite]).real)
+    s = jacobian_eigenvalues(pb)
     lin = lsa.Linearisation(sc.parameters, sc.energy_terms)
     m = lin.matrices()
     # every mode n = 0 .. N-1 (cos and sin of n and N - n share k_h), both branches

@@ -25,13 +25,13 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg
 from mpi4py import MPI
 
 from analysis import lsa
 from engine import scene
 from engine.initial import interpolate_fields
 from engine.problem import build
+from conftest import jacobian_eigenvalues
 from oracle import lsa_closed as C
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: rank-local closed forms and dense eigenvalue problems")
@@ -172,19 +172,7 @@ def jacobian_spectrum(name, sets, values):
     pb = build(sc, MPI.COMM_SELF)
     interpolate_fields(pb, values)
     pb.solve_algebraic()
-    x = pb.create_vector()
-    pb.get_state(x)
-    A = pb.create_matrix()
-
-    def jac(shift):
-        pb.ijacobian(None, 0.0, x, x * 0, shift, A, A)
-        return A.convert("dense").getDenseArray().copy()
-    Ju = jac(0.0)
-    Jt = jac(1.0) - Ju
-    w = scipy.linalg.eigvals(-Ju, Jt, homogeneous_eigvals=True)
-    alpha, beta = w
-    finite = np.abs(beta) > 1e-10 * np.abs(alpha).clip(1e-300)
-    return sc.parameters, np.sort((alpha[finite] / beta[finite]).real)
+    return sc.parameters, jacobian_eigenvalues(pb)
 
 
 def symbol_1d(N):
