@@ -168,7 +168,7 @@ def test_linear_consolidation(dim):
     s = p["phi0"] * k**2 * (M + p["Gamma2"] * (1 - p["phi0"]) ** 2 * k**2)
     want = A * np.exp(-s * T)
     print(f"{dim}D: amplitude {amp:.6e}, Terzaghi {want:.6e} (decay {amp / A:.4f}), rel. error {amp / want - 1:.2e}")
-    assert abs(amp / want - 1) < 2e-3            # strain 3e-4: the nonlinear terms are O(1e-4)
+    assert abs(amp / want - 1) < 5e-4            # measured 5e-5 (1D), 7e-5 (2D); strain 3e-4
     assert amp / A < 0.65                        # it did decay
     assert pb.free_energy() < E0
     assert abs(pb.conserved()["solid"] / solid0 - 1) < 1e-9
@@ -184,17 +184,18 @@ def strip_runs(tmp_path_factory):
     comm = MPI.COMM_WORLD
     base = comm.bcast(str(tmp_path_factory.mktemp("strip")) if comm.rank == 0 else None, root=0)
     one = scene.load("compaction", STEADY + ["mesh.cells=200"])
-    two = scene.load("compaction-2d", STEADY + ["mesh.cells=[200, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.005]]"])
+    two = scene.load("compaction-2d", STEADY + ["mesh.cells=[100, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.01]]"])
     assert run(one, f"{base}/1d", quiet=True, comm=comm) == 0
     assert run(two, f"{base}/2d", quiet=True, comm=comm) == 0
     return base
 
 
 def test_strip_steady_state_equals_1d(strip_runs):
-    """compaction-2d on a 200 x 1 strip (rollers) reaches the steady state of the 1D compaction
-    scene (model liquid-solid, phi and d unknowns, no u_s): the profile to the 1D model's own
-    mesh-convergence scale (200 against 800 cells: 1.7e-4 at t = 0.3; the elements differ: P2
-    here), the packing edge and the RMS against the sharp-interface solution within 5 %."""
+    """compaction-2d on a 100 x 1 strip of Q3 cells (rollers) reaches the steady state of the 1D
+    compaction scene (model liquid-solid, phi and d unknowns, no u_s, 200 P1 cells): measured RMS
+    against the sharp-interface solution 0.05079 against 0.05076, packing edge 0.17243 against
+    0.17238, profiles within 5.7e-4 (the 1D model's own mesh error at 200 cells is 1.7e-4 away
+    from the edge). With u_s in Q2 (mesh.degree = 1) the strip was 3 % off in RMS."""
     if MPI.COMM_WORLD.rank != 0:
         return
     s1, s2 = records.read_summary(f"{strip_runs}/1d"), records.read_summary(f"{strip_runs}/2d")
@@ -203,17 +204,15 @@ def test_strip_steady_state_equals_1d(strip_runs):
     m1, m2 = s1["metrics"][-1], s2["metrics"][-1]
     print(f"1D: {m1['rms_sharp_interface']:.5f}, delta {m1['delta']:.5f}; strip: {m2['rms_sharp_interface']:.5f}, "
           f"delta {m2['delta']:.5f}")
-    assert abs(m2["rms_sharp_interface"] / m1["rms_sharp_interface"] - 1) < 0.05
-    assert abs(m2["delta"] - m1["delta"]) < 5e-3                       # 1D: 0.1724, strip 0.1708
+    assert abs(m2["rms_sharp_interface"] / m1["rms_sharp_interface"] - 1) < 5e-3
+    assert abs(m2["delta"] - m1["delta"]) < 5e-4
     t1, x1, v1 = fields.read(f"{strip_runs}/1d", "phi")
     t2, x2, v2 = fields.read(f"{strip_runs}/2d", "phi")
     bottom = np.isclose(x2[:, 1], 0.0)
     np.testing.assert_allclose(v2[:, bottom], v2[:, ~bottom], atol=1e-9)   # uniform across the strip
     diff = np.max(np.abs(v2[-1, bottom] - np.interp(x2[bottom, 0], x1, v1[-1])))
     print(f"steady phi: max |strip - 1D| = {diff:.2e}")
-    assert diff < 0.02                    # at the diffuse edge; elsewhere far smaller
-    away = np.abs(x2[bottom, 0] - m1["delta"]) > 0.1
-    assert np.max(np.abs(v2[-1, bottom][away] - np.interp(x2[bottom, 0][away], x1, v1[-1]))) < 2e-3
+    assert diff < 2e-3
 
 
 def test_strip_conserves_solid(strip_runs):
@@ -225,7 +224,8 @@ def test_strip_conserves_solid(strip_runs):
 
 
 # --- a genuinely 2D run: the inlet scene on a coarse mesh, 1 and 2 ranks ----------------------
-INLET = ["inlet-2d", "--set", "mesh.cells=[8, 8]", "--set", "time.t_end=0.3", "--set", "time.outputs=3",
+# degree 1 (u_s in Q2) on 8 x 8 cells: this checks ranks and restarts, not accuracy
+INLET = ["inlet-2d", "--set", "mesh.cells=[8, 8]", "--set", "mesh.degree=1", "--set", "time.t_end=0.3", "--set", "time.outputs=3",
          "--set", "solver.rtol=1e-5", "--set", "solver.atol=1e-5", "--quiet"]
 
 
@@ -285,7 +285,9 @@ def test_column_3d_equals_1d(tmp_path_factory):
     from solver.run import run
     comm = MPI.COMM_WORLD
     base = comm.bcast(str(tmp_path_factory.mktemp("column")) if comm.rank == 0 else None, root=0)
-    sets = ["Gamma2=1e-2", "time.t_end=0.05", "time.outputs=2", "solver.rtol=1e-6", "solver.atol=1e-6"]
+    # degree 1: both sides share the discretisation, and the 3D Q3 kernel takes ~3 minutes to compile
+    sets = ["Gamma2=1e-2", "time.t_end=0.05", "time.outputs=2", "solver.rtol=1e-6", "solver.atol=1e-6",
+            "mesh.degree=1"]
     box = scene.load("compaction-3d", sets + ["mesh.cells=[20, 1, 1]", "mesh.domain=[[0, 1], [0, 0.05], [0, 0.05]]"])
     line = scene.load("compaction-3d", sets + ["mesh.cells=20", "mesh.domain=[0, 1]"])
     assert run(box, f"{base}/3d", quiet=True, comm=comm) == 0

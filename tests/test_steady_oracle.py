@@ -1,7 +1,11 @@
-"""The steady compaction without a cavity (Theta near 1: the skeleton keeps its tensile
-stiffness) against the boundary-value problem of tests/oracle/steady_compaction.py, written from
-the printed equations: the 1D liquid-solid model (compaction scene) and the deforming-skeleton
-model (poromechanics) on an interval."""
+"""The steady compaction without a cavity against the boundary-value problem of
+tests/oracle/steady_compaction.py, written from the printed equations: the 1D liquid-solid model
+(compaction scene) and the deforming-skeleton model (poromechanics) on an interval.
+
+kappa_c = 1e4 keeps the skeleton undamaged (d ~ 1e-5), so the oracle's stiffness is exact; the
+fourth-order (Gamma2) term is what is tested: its boundary layers of width ~ sqrt(Gamma2) at
+both ends. With u_s in Q2 (mesh.degree = 1) the deforming-skeleton model misses the BVP by
+4e-4 there whatever the mesh (docs/model.md): that test fails for degree 1."""
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -9,25 +13,36 @@ from mpi4py import MPI
 from engine import fields, records, scene
 from oracle.steady_compaction import solve
 
-SETS = ["Gamma2=1e-3", "Theta=0.999", "time.outputs=2", "mesh.cells=400"]
+SETS = ["Gamma2=1e-3", "kappa_c=1e4", "Theta=0.5", "time.outputs=2"]
 
 
-@pytest.mark.parametrize("name,extra,tol", [
-    ("compaction", [], 1e-4),
-    # the deforming-skeleton model: its steady state differs by 4e-4 in boundary layers of
-    # width ~sqrt(Gamma2) at both ends (mesh-independent; an open question of issue 11)
-    ("compaction-2d", ["mesh.domain=[0.0, 1.0]"], 6e-4)])
-def test_steady_state_against_bvp(tmp_path_factory, name, extra, tol):
+def _steady_error(tmp_path_factory, name, extra):
     from solver.run import run
     comm = MPI.COMM_WORLD
     out = comm.bcast(str(tmp_path_factory.mktemp("steady")) if comm.rank == 0 else None, root=0)
     sc = scene.load(name, SETS + extra)
     assert run(sc, out, quiet=True, comm=comm) == 0
     if comm.rank != 0:
-        return
+        return None
     assert "steady state" in records.read_summary(out)["reason"]
     t, x, v = fields.read(out, "phi")
-    ref = solve(Gamma2=1e-3)(x)      # undamaged: Theta = 0.999 changes the tension stiffness by 0.1 %
-    err = np.max(np.abs(v[-1] - ref))
-    print(f"{name}: max |phi - BVP| = {err:.2e} (phi from {ref.min():.4f} to {ref.max():.4f})")
-    assert err < tol
+    ref = solve(Gamma2=1e-3)(x)
+    err = float(np.max(np.abs(v[-1] - ref)))
+    print(f"{name} {extra}: max |phi - BVP| = {err:.2e} (phi from {ref.min():.4f} to {ref.max():.4f})")
+    return err
+
+
+def test_liquid_solid_against_bvp(tmp_path_factory):
+    err = _steady_error(tmp_path_factory, "compaction", ["mesh.cells=400"])
+    if err is not None:
+        assert err < 3e-5     # measured 1.2e-5
+
+
+def test_deforming_skeleton_against_bvp_second_order(tmp_path_factory):
+    """u_s in Q3, the fractions and potentials in Q3, mu_l in Q2 (the scenes' mesh.degree = 2):
+    measured 5.1e-6 at 100 cells, 1.3e-6 at 200 (order 2)."""
+    errs = [_steady_error(tmp_path_factory, "compaction-2d",
+                          ["mesh.domain=[0.0, 1.0]", f"mesh.cells={n}", "mesh.degree=2"]) for n in (100, 200)]
+    if errs[0] is not None:
+        assert errs[1] < 3e-6
+        assert errs[0] / errs[1] > 3.0
