@@ -200,9 +200,50 @@ def set_fieldsplits(problem, pc) -> None:
     pairs = []
     for name, fields in splits.items():
         dofs = np.sort(np.concatenate([problem.field_dofs(f) for f in fields]))
-        dofs = dofs[dofs < n].astype(PETSc.IntType) + offset
-        pairs.append((name, PETSc.IS().createGeneral(dofs, comm=problem.comm)))
+        dofs = dofs[dofs < n]
+        iset = PETSc.IS().createGeneral(dofs.astype(PETSc.IntType) + offset, comm=problem.comm)
+        if len(fields) == 1 and model.elements.get(fields[0], ("scalar", 0))[0] == "vector":
+            # PCFIELDSPLIT hands a near-nullspace composed on the IS to the block's matrix (AMG)
+            iset.compose("nearnullspace", rigid_body_modes(problem, fields[0], dofs))
+        pairs.append((name, iset))
     pc.setFieldSplitIS(*pairs)
+
+
+def rigid_body_modes(problem, field: str, dofs: np.ndarray) -> PETSc.NullSpace:
+    """The rigid-body motions (translations and rotations) of a vector field, on the block
+    of its owned dofs `dofs` (sorted local indices), orthonormalised: the near-nullspace that
+    smoothed-aggregation AMG (GAMG) needs for elasticity."""
+    i = problem.model.fields.index(field)
+    sub = problem.W.sub(i)
+    comp = np.full(len(dofs), -1)
+    coords = np.zeros((len(dofs), 3))
+    pos = {int(d): k for k, d in enumerate(dofs)}
+    for c in range(sub.num_sub_spaces):
+        Vc, m = sub.sub(c).collapse()
+        xc = Vc.tabulate_dof_coordinates()
+        for j, d in enumerate(m):
+            k = pos.get(int(d))
+            if k is not None:
+                comp[k], coords[k] = c, xc[j]
+    n = sub.num_sub_spaces
+    rotations = {1: [], 2: [(0, 1)], 3: [(0, 1), (1, 2), (2, 0)]}[n]
+    modes = [(comp == c).astype(float) for c in range(n)]
+    for a, b in rotations:
+        v = np.zeros(len(dofs))
+        v[comp == a] = -coords[comp == a, b]
+        v[comp == b] = coords[comp == b, a]
+        modes.append(v)
+    vecs = []
+    for arr in modes:   # modified Gram-Schmidt
+        vec = PETSc.Vec().createMPI((len(dofs), PETSc.DECIDE), comm=problem.comm)
+        vec.setArray(arr)
+        for w in vecs:
+            vec.axpy(-vec.dot(w), w)
+        norm = vec.norm()
+        if norm > 1e-12:
+            vec.scale(1 / norm)
+            vecs.append(vec)
+    return PETSc.NullSpace().create(vectors=vecs, comm=problem.comm)
 
 
 def counts(ts) -> dict:

@@ -303,3 +303,59 @@ def test_column_3d_equals_1d(tmp_path_factory):
     change, diff = np.max(np.abs(v1[-1] - v1[0])), np.max(np.abs(v3[-1, corner] - v1[-1]))
     print(f"3D column vs 1D: {diff:.1e} (change {change:.2e})")
     assert change > 1e-2 and diff < 5e-5     # measured 6.4e-6 at the time tolerance 1e-6, 5.4e-7 at 1e-8
+
+
+# --- the mechanics block for AMG: rigid-body near-nullspace ----------------------------------
+@pytest.mark.parametrize("dim", [2, 3])
+def test_rigid_body_modes_span_rigid_motions(dim):
+    """The near-nullspace attached to the 'mech' split spans the rigid motions of u_s: the
+    translations and rotations interpolated by dolfinx onto u_s's element lie in the span of
+    the (orthonormal) modes; 3 modes in 2D, 6 in 3D."""
+    from engine.problem import build
+    from engine.stepping import rigid_body_modes
+    name, cells = ("inlet-2d", "mesh.cells=[3, 2]") if dim == 2 else ("compaction-3d", "mesh.cells=[3, 2, 2]")
+    sc = scene.load(name, [cells, "mesh.degree=1"] + ([] if dim == 2 else ["mesh.domain=[[0, 1], [0, 1], [0, 1]]"]))
+    pb = build(sc, MPI.COMM_WORLD)
+    dofs = pb.field_dofs("u_s")
+    dofs = np.sort(dofs[dofs < pb.n_owned()])
+    nsp = rigid_body_modes(pb, "u_s", dofs)
+    modes = [v.getArray(readonly=True).copy() for v in nsp.getVecs()]
+    assert len(modes) == (3 if dim == 2 else 6)
+    gram = np.array([[MPI.COMM_WORLD.allreduce(a @ b) for b in modes] for a in modes])
+    np.testing.assert_allclose(gram, np.eye(len(modes)), atol=1e-12)
+    c = [0.3, -0.2, 0.5][:dim]
+    motions = [lambda x, i=i: np.vstack([np.full(x.shape[1], float(i == j)) for j in range(dim)]) for i in range(dim)]
+    if dim == 2:
+        motions.append(lambda x: np.vstack([-(x[1] - c[1]), x[0] - c[0]]))
+    else:
+        w = np.array([0.4, -1.0, 0.7])     # a rotation about c: w x (x - c)
+        motions.append(lambda x: np.cross(w, (x[:3].T - c)).T)
+    for motion in motions:
+        fn = dolfinx.fem.Function(pb.W)
+        fn.sub(0).interpolate(motion)
+        v = fn.x.array[dofs]
+        rest = v - sum(MPI.COMM_WORLD.allreduce(v @ m) * m for m in modes)
+        norm = np.sqrt(MPI.COMM_WORLD.allreduce(v @ v))
+        assert np.sqrt(MPI.COMM_WORLD.allreduce(rest @ rest)) < 1e-10 * norm
+
+
+def test_fieldsplit_equals_direct(tmp_path_factory):
+    """solver.linear = fieldsplit (Schur complement of mech by GAMG with the near-nullspace)
+    solves the same Newton systems as LU: inlet-2d on 6 x 6 to t = 0.002, the same fields."""
+    from solver.run import run
+    comm = MPI.COMM_WORLD
+    base = comm.bcast(str(tmp_path_factory.mktemp("fs")) if comm.rank == 0 else None, root=0)
+    sets = ["mesh.cells=[6, 6]", "mesh.degree=1", "time.t_end=0.002", "time.outputs=1"]
+    for linear in ("direct", "fieldsplit"):
+        assert run(scene.load("inlet-2d", sets + [f"solver.linear={linear}"]), f"{base}/{linear}",
+                   quiet=True, comm=comm) == 0
+    if comm.rank != 0:
+        return
+    s = records.read_summary(f"{base}/fieldsplit")
+    assert s["linear_iterations"] > 2 * s["newton_iterations"]      # it did iterate
+    for name in ("phi_s", "X_0", "mu_l"):
+        t1, x1, v1 = fields.read(f"{base}/direct", name)
+        t2, x2, v2 = fields.read(f"{base}/fieldsplit", name)
+        np.testing.assert_allclose(t1, t2)
+        print(f"{name}: |fieldsplit - direct| = {np.max(np.abs(v1 - v2)):.1e}")
+        np.testing.assert_allclose(v2, v1, atol=1e-7)

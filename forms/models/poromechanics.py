@@ -99,11 +99,15 @@ def metrics(snap, scene):
     return liquid_solid.metrics(snap, scene)
 
 
-#: solver.linear = "fieldsplit": the mechanics (u_s) and the transport (phi, nu_l, mu_l) blocks
-FIELDSPLIT = {"pc_fieldsplit_type": "multiplicative",
-              "fieldsplit_mech_ksp_type": "preonly", "fieldsplit_mech_pc_type": "lu",
-              "fieldsplit_transport_ksp_type": "preonly", "fieldsplit_transport_pc_type": "lu",
-              "fieldsplit_damage_ksp_type": "preonly", "fieldsplit_damage_pc_type": "jacobi"}
+#: solver.linear = "fieldsplit": a Schur complement of the mechanics block (u_s, one GAMG V-cycle
+#: with the rigid-body near-nullspace) against the rest (phi, nu_l, mu_l, d; the Schur
+#: complement preconditioned by its diagonal-mass approximation, LU). Measured (inlet-2d, 8 x 8
+#: Q3, to t = 0.005): 101 GMRES per Newton iteration (LU on mech: 66); a multiplicative split
+#: over mech / transport / damage does not converge in 200 (bench/poromech_solvers.py, README)
+FIELDSPLIT = {"pc_fieldsplit_type": "schur", "pc_fieldsplit_schur_fact_type": "full",
+              "pc_fieldsplit_schur_precondition": "selfp",
+              "fieldsplit_mech_ksp_type": "preonly", "fieldsplit_mech_pc_type": "gamg",
+              "fieldsplit_transport_ksp_type": "preonly", "fieldsplit_transport_pc_type": "lu"}
 
 MODEL = Model(
     name="poromechanics", fields=("u_s", "phi", "nu_l", "mu_l", "d"), algebraic=("phi", "nu_l", "mu_l", "d"),
@@ -111,7 +115,7 @@ MODEL = Model(
     parameters=("phi0", "Theta", "D", "varsigma", "Gamma2", "kappa_c", "Lambda_d", "Q0",
                 "inlet_y", "inlet_width"),
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3),
-    splits={"mech": ("u_s",), "transport": ("phi", "nu_l", "mu_l"), "damage": ("d",)},
+    splits={"mech": ("u_s",), "transport": ("phi", "nu_l", "mu_l", "d")},
     fieldsplit_options=FIELDSPLIT,
     columns=("delta", "phi_at_1", "rms_sharp_interface", "d_max"), 
     elements={"u_s": ("vector", 1), "phi": ("scalar", 1), "nu_l": ("scalar", 1), "d": ("scalar", 1)},
