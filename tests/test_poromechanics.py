@@ -359,3 +359,45 @@ def test_fieldsplit_equals_direct(tmp_path_factory):
         np.testing.assert_allclose(t1, t2)
         print(f"{name}: |fieldsplit - direct| = {np.max(np.abs(v1 - v2)):.1e}")
         np.testing.assert_allclose(v2, v1, atol=1e-7)
+
+
+# --- a closed 2D packing relaxes: the free energy never rises ---------------------------------
+def test_energy_non_increasing_2d():
+    """inlet-2d (6 x 6 Q2 cells) injects to t = 0.1 (a compacted, damaged, genuinely 2D state,
+    J up to ~2 at the inlet), then the inflow stops (Q0 = 0; the right face stays drained at
+    mu_l = 0, where the boundary work mu_l w_l.n vanishes): dE/dt = -integral phi |grad mu_l|^2
+    <= 0, so E falls at every accepted step while the packing relaxes; the solid is conserved.
+    (A displacement imposed out of equilibrium is not a consistent initial state of the DAE:
+    equilibrium is algebraic in u_s, and a non-gradient div sigma' cannot be balanced by mu_l.)"""
+    from engine.loop import RunState, advance
+    from engine.problem import build
+    from engine import stepping
+    from engine.initial import interpolate_fields
+    sc = scene.load("inlet-2d", ["mesh.cells=[6, 6]", "mesh.degree=1", "solver.rtol=1e-5", "solver.atol=1e-5"])
+    pb = build(sc, MPI.COMM_WORLD)
+    interpolate_fields(pb, {"phi": sc.parameters["phi0"]})
+    pb.solve_algebraic()
+    x = pb.create_vector()
+    pb.get_state(x)
+    ts = stepping.make_ts(pb, x, 0.0, 1e-6)
+    state = advance(RunState(problem=pb, ts=ts, x=x, t=0.0, t_end=0.1))
+    assert state.status == "completed", state.reason
+    pb.constants["Q0"].value = 0.0
+    energies = [pb.free_energy()]
+    solid0 = pb.conserved()["solid"]
+
+    class Record:
+        def accepted(self, state):
+            energies.append(state.problem.free_energy())
+
+    state.t_end = 0.4
+    state = advance(state, hooks=[Record()])
+    ts.destroy()
+    assert state.status == "completed", state.reason
+    e = np.array(energies)
+    rises = np.diff(e)
+    print(f"{len(e) - 1} steps: E {e[0]:.6e} -> {e[-1]:.6e}, largest change {rises.max():.1e}")
+    assert len(e) > 5
+    assert e[-1] < 0.99 * e[0]                    # it relaxed
+    assert rises.max() <= 1e-12 * abs(e[0])
+    assert abs(pb.conserved()["solid"] / solid0 - 1) < 1e-10
