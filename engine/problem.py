@@ -10,6 +10,7 @@ before every assembly and before any output.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from dataclasses import dataclass, field
 
 import basix.ufl
@@ -209,7 +210,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
 
     source: optional callable (tests: manufactured solutions) returning a UFL form added to
     the residual, called as source(v, constants, time) with time the Constant the TS callbacks
-    keep at the current time."""
+    keep at the current time (and ds=, the tagged boundary measure, if it takes that keyword)."""
     model = MODELS[scene.model]
     mesh = meshes.create(scene.mesh, comm) if mesh is None else mesh
     if mesh.topology.dim not in model.dims:
@@ -249,7 +250,8 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), constants,
                         terms=scene.energy_terms, potentials=scene.potentials, ds=ds)
     if source is not None:
-        forms = dataclasses.replace(forms, residual=forms.residual + source(ufl.TestFunctions(W), constants, time))
+        extra = {"ds": ds} if "ds" in inspect.signature(source).parameters else {}
+        forms = dataclasses.replace(forms, residual=forms.residual + source(ufl.TestFunctions(W), constants, time, **extra))
     du = ufl.TrialFunction(W)
     jac = ufl.derivative(forms.residual, u, du) + shift * ufl.derivative(forms.residual, u_t, du)
 
