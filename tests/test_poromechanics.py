@@ -175,7 +175,7 @@ def test_linear_consolidation(dim):
 
 
 # --- the 2D strip against the 1D compaction scene ---------------------------------------------
-STEADY = ["Gamma2=1e-3", "time.outputs=4"]
+STEADY = ["Gamma2=1e-3", "time.outputs=6"]
 
 
 @pytest.fixture(scope="module")
@@ -213,6 +213,24 @@ def test_strip_steady_state_equals_1d(strip_runs):
     diff = np.max(np.abs(v2[-1, bottom] - np.interp(x2[bottom, 0], x1, v1[-1])))
     print(f"steady phi: max |strip - 1D| = {diff:.2e}")
     assert diff < 2e-3
+
+
+def test_strip_transient_equals_1d(strip_runs):
+    """On the way to the steady state (the output times both runs reach) the strip's porosity
+    follows the 1D liquid-solid model: the solid moves (v_s = F du_s/dt, finite strains up to
+    J ~ 600 at the inlet) as the 1D model's phi_s is transported."""
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    t1, x1, v1 = fields.read(f"{strip_runs}/1d", "phi")
+    t2, x2, v2 = fields.read(f"{strip_runs}/2d", "phi")
+    bottom = np.isclose(x2[:, 1], 0.0)
+    common = [(i, j) for i, a in enumerate(t1) for j, b in enumerate(t2) if np.isclose(a, b) and 0 < a < 0.99 * min(t1[-1], t2[-1])]
+    assert len(common) >= 2
+    for i, j in common:
+        diff = np.max(np.abs(v2[j, bottom] - np.interp(x2[bottom, 0], x1, v1[i])))
+        change = np.max(np.abs(v1[i] - v1[0]))
+        print(f"t = {t1[i]:.4g}: max |strip - 1D| = {diff:.2e} (phi changed by {change:.3f})")
+        assert diff < 0.015 * change               # measured at most 0.5 %
 
 
 def test_strip_conserves_solid(strip_runs):
