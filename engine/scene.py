@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 import os
 import tomllib
 import ast
@@ -603,6 +604,10 @@ def _check_cross(s: dict, model) -> None:
     if s["solver"]["linear"] == "fieldsplit" and not model.splits:
         raise SceneError(f"solver.linear = 'fieldsplit': model '{model.name}' has no block split")
     _check_mesh(mesh, model)
+    if mesh["degree"] < model.consistent_degree:
+        warnings.warn(f"mesh.degree = {mesh['degree']}: model '{model.name}' is not consistent below degree "
+                      f"{model.consistent_degree} (its fourth-order term misses the boundary layers by an error "
+                      "that refinement does not remove; docs/model.md)", stacklevel=2)
     if not time["t_end"] > time["t0"]:
         raise SceneError(f"time.t_end = {time['t_end']!r}: the time span ends before it starts "
                          f"(must be > time.t0 = {time['t0']})")

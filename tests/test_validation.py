@@ -226,3 +226,15 @@ def test_cli_restart_not_a_checkpoint(tmp_path, what):
     p = run_cli("run", "--restart", str(ck), "--output", str(tmp_path / "out"), check=False, timeout=300)
     one_line_exit_2(p, "--restart")
     assert not (tmp_path / "out").exists()
+
+
+def test_poromechanics_warns_below_its_consistent_degree():
+    """mesh.degree = 1 (u_s in Q2) is accepted for the deforming skeleton, with a warning that
+    names the inconsistency; degree 2 (the scenes' default) loads silently."""
+    import warnings
+    from engine import scene
+    with pytest.warns(UserWarning, match="mesh.degree = 1: model 'poromechanics' is not consistent"):
+        scene.load("compaction-2d", ["mesh.degree=1"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scene.load("compaction-2d", [])

@@ -71,6 +71,7 @@ class Model:
     dirichlet: Sequence[tuple] = ()
     boundary: bool = False                     # build() takes ds=, the measure of the tagged faces
     safe_step: bool = False                    # Newton steps shortened to keep the positive quantities > 0
+    consistent_degree: int = 1                 # lowest mesh.degree with a consistent discretisation (lower: a warning)
 
     def forms(self, u, u_t, v, p, terms=None, potentials="derived", ds=None) -> Forms:
         if potentials not in self.potentials:

@@ -1,10 +1,12 @@
 """Liquid-solid poromechanics with damage in 1D, 2D and 3D: the deforming skeleton on a fixed
 Eulerian mesh (section "Liquid-Solid System" in tensor form; appendix Model Summary).
 
-Unknowns: the solid's Eulerian displacement u_s (vector, one degree above the scalars), the
-porosity phi, its exchange potential nu_l = delta E/delta phi at fixed deformation, and the
-liquid's chemical potential mu_l = p + Psi_l (the pressure of the no-void constraint plus the
-capillary potential). E = integral of f dx, f = psi/J the free energy per current volume.
+Unknowns: the solid's Eulerian displacement u_s (vector), the porosity phi, its exchange
+potential nu_l = delta E/delta phi at fixed deformation, the damage d (all four on the same
+nodes, degree mesh.degree + 1), and the liquid's chemical potential mu_l = p + Psi_l (the
+pressure of the no-void constraint plus the capillary potential; degree mesh.degree). The
+scenes use mesh.degree = 2: with u_s in Q2 the fourth-order term is inconsistent (docs/model.md).
+E = integral of f dx, f = psi/J the free energy per current volume.
 
 The equations are the stationarity conditions of the Rayleighian (Onsager) of the gradient flow
     dE/dt [v_s] + integral |w_l|^2/(2 phi) - integral mu_l div(v_s + w_l)
@@ -121,4 +123,4 @@ MODEL = Model(
     elements={"u_s": ("vector", 1), "phi": ("scalar", 1), "nu_l": ("scalar", 1), "d": ("scalar", 1)},
     dirichlet=(("u_s", None, ("left", "right")), ("u_s", 1, ("bottom", "top")), ("u_s", 2, ("back", "front")),
                ("mu_l", None, ("right",))),
-    boundary=True, safe_step=True)
+    boundary=True, safe_step=True, consistent_degree=2)
