@@ -6,10 +6,13 @@ iterations per Newton iteration.
     run/env python bench/poromech_solvers.py [--cells 8 16 32] [--ranks 1 2] [--t-end 0.01]
         [--configs direct fs-lu fs-gamg] [--out /var/tmp/poromech-solvers]
 
-Configurations (solver.linear and PETSc options as a user would set them):
+Configurations (solver.linear and PETSc options as a user would set them; each sets what it
+needs over the scene's own [solver.petsc], which is lagged-step):
   direct      Newton + LU of the whole Jacobian (MUMPS)
   lagged-lu   GMRES preconditioned by the LU of an earlier Jacobian, refreshed every 3rd
               Newton iteration (-snes_lag_preconditioner 3, persisting over steps)
+  lagged-step the same, with a fresh LU at the first Newton iteration of every step (the
+              factorisation does not persist across steps and step retries)
   schur-gamg  solver.linear = fieldsplit, the model's split: Schur complement of mech (u_s) by
               one GAMG V-cycle with the rigid-body near-nullspace, the rest (phi, nu_l, mu_l, d)
               preconditioned by the selfp approximation of the Schur complement, LU
@@ -26,12 +29,17 @@ import sys
 import time
 
 CONFIGS = {
-    "direct": ["solver.linear=direct"],
+    "direct": ["solver.linear=direct", "solver.petsc.ksp_type=preonly", "solver.petsc.snes_lag_preconditioner=1"],
     "lagged-lu": ["solver.linear=direct", "solver.petsc.ksp_type=gmres", "solver.petsc.ksp_rtol=1e-10",
                   "solver.petsc.ksp_max_it=100", "solver.petsc.snes_lag_preconditioner=3",
                   "solver.petsc.snes_lag_preconditioner_persists=true"],
-    "schur-gamg": ["solver.linear=fieldsplit"],
-    "schur-lu": ["solver.linear=fieldsplit", "solver.petsc.fieldsplit_mech_pc_type=lu"],
+    "lagged-step": ["solver.linear=direct", "solver.petsc.ksp_type=gmres", "solver.petsc.ksp_rtol=1e-10",
+                    "solver.petsc.ksp_max_it=100", "solver.petsc.snes_lag_preconditioner=3",
+                    "solver.petsc.snes_lag_preconditioner_persists=false"],
+    "schur-gamg": ["solver.linear=fieldsplit", "solver.petsc.ksp_rtol=1e-11", "solver.petsc.ksp_max_it=200",
+                   "solver.petsc.snes_lag_preconditioner=1"],
+    "schur-lu": ["solver.linear=fieldsplit", "solver.petsc.ksp_rtol=1e-11", "solver.petsc.ksp_max_it=200",
+                 "solver.petsc.snes_lag_preconditioner=1", "solver.petsc.fieldsplit_mech_pc_type=lu"],
 }
 
 
