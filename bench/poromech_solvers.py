@@ -7,7 +7,7 @@ iterations per Newton iteration.
         [--configs direct fs-lu fs-gamg] [--out /var/tmp/poromech-solvers]
 
 Configurations (solver.linear and PETSc options as a user would set them; each sets what it
-needs over the scene's own [solver.petsc], which is lagged-step):
+needs over the scene's own [solver.petsc]):
   direct      Newton + LU of the whole Jacobian (MUMPS)
   lagged-lu   GMRES preconditioned by the LU of an earlier Jacobian, refreshed every 3rd
               Newton iteration (-snes_lag_preconditioner 3, persisting over steps)
