@@ -56,8 +56,14 @@ _OURS: set = set()   # option names this module put into the database
 
 def _set_options(options: dict, prefix: str) -> None:
     """Defaults and scene options into PETSc's database; options given on the command
-    line (after '--') take precedence and are left as they are."""
+    line (after '--') take precedence and are left as they are. Options an earlier run in
+    this process set and this one does not are removed (measured: left in place, a 1D run's
+    options made a later 2D run in the same process stall)."""
     opts = PETSc.Options()
+    wanted = {prefix + k.lstrip("-") for k in options}
+    for key in sorted(_OURS - wanted):
+        opts.delValue(key)
+        _OURS.discard(key)
     for k, v in options.items():
         key = prefix + k.lstrip("-")
         if opts.hasName(key) and key not in _OURS:

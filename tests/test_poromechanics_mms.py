@@ -21,10 +21,11 @@ from engine.problem import build
 from forms.models import MODELS
 
 T = 0.05
+A = 0.08       # displacement amplitude at t = 0 (it grows as 1 + 4 t)
 PARAMS = ["Q0=0", "kappa_c=1e-2", "Theta=0.5", "Gamma2=1e-2", "Lambda_d=1e-3"]
 
 
-def exact(x, t, lib, phi0=0.5, a=0.08):
+def exact(x, t, lib, phi0=0.5, a=A):
     """u_s (vanishing on the left/right faces, u_y on top/bottom), the porosity it leaves,
     nu_l, mu_l (0 on the drained right face), d; linear in t, so BDF is exact in time."""
     pi, sin, cos = np.pi, lib.sin, lib.cos
@@ -78,7 +79,7 @@ def consistent_start(pb):
     return x
 
 
-def exact_rate(x, a=0.08):
+def exact_rate(x, a=A):
     """d u_s/dt of exact()."""
     return (4 * a * np.sin(np.pi * x[0]) * np.cos(np.pi * x[1]), 4 * a * np.sin(np.pi * x[0]) * np.sin(np.pi * x[1]))
 
