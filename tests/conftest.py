@@ -37,6 +37,17 @@ def run_cli(*args, ranks=None, check=True, timeout=600, **kw) -> subprocess.Comp
     return p
 
 
+def run_scenes(tmp_path_factory, label: str, scenes: dict) -> str:
+    """Run each {name: Scene} in-process, collectively on every rank, into <base>/<name>, base a
+    fresh directory all ranks share; returns base."""
+    from solver.run import run
+    comm = MPI.COMM_WORLD
+    base = comm.bcast(str(tmp_path_factory.mktemp(label)) if comm.rank == 0 else None, root=0)
+    for name, sc in scenes.items():
+        assert run(sc, f"{base}/{name}", quiet=True, comm=comm) == 0
+    return base
+
+
 def summary(outdir) -> dict:
     from engine import records
     return records.read_summary(outdir)

@@ -11,7 +11,7 @@ import ufl
 from mpi4py import MPI
 
 import dolfinx
-from conftest import kill_after_checkpoint, run_cli, serial_only, summary
+from conftest import kill_after_checkpoint, run_cli, run_scenes, serial_only, summary
 from engine import checkpoint, fields, records, scene, stepping
 from engine.initial import interpolate_fields
 from engine.loop import RunState, advance
@@ -77,15 +77,11 @@ STRIP = ["Gamma1=1e-3", "time.t_end=0.01", "time.outputs=4", "solver.rtol=1e-6",
 
 
 def test_strip_reproduces_1d(tmp_path_factory):
-    comm = MPI.COMM_WORLD
-    from solver.run import run
-    base = comm.bcast(str(tmp_path_factory.mktemp("strip")) if comm.rank == 0 else None, root=0)
-    one = scene.load("gas-liquid", STRIP + ["mesh.cells=200"])
-    two = scene.load("gas-liquid-2d", STRIP + ["mesh.cells=[200, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.005]]",
-                                               "initial.axes=[0]"])
-    assert run(one, f"{base}/1d", quiet=True, comm=comm) == 0
-    assert run(two, f"{base}/2d", quiet=True, comm=comm) == 0
-    if comm.rank != 0:
+    base = run_scenes(tmp_path_factory, "strip", {
+        "1d": scene.load("gas-liquid", STRIP + ["mesh.cells=200"]),
+        "2d": scene.load("gas-liquid-2d", STRIP + ["mesh.cells=[200, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.005]]",
+                                                   "initial.axes=[0]"])})
+    if MPI.COMM_WORLD.rank != 0:
         return
     t1, x1, v1 = fields.read(f"{base}/1d", "phi_g")
     t2, x2, v2 = fields.read(f"{base}/2d", "phi_g")

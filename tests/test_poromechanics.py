@@ -11,7 +11,7 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from conftest import run_cli, serial_only, summary
+from conftest import run_cli, run_scenes, serial_only, summary
 from engine import fields, records, scene
 from forms import energy, eulerian
 from forms.uniaxial import effective_stress, uniaxial_state
@@ -180,14 +180,9 @@ STEADY = ["Gamma2=1e-3", "time.outputs=6"]
 
 @pytest.fixture(scope="module")
 def strip_runs(tmp_path_factory):
-    from solver.run import run
-    comm = MPI.COMM_WORLD
-    base = comm.bcast(str(tmp_path_factory.mktemp("strip")) if comm.rank == 0 else None, root=0)
-    one = scene.load("compaction", STEADY + ["mesh.cells=200"])
-    two = scene.load("compaction-2d", STEADY + ["mesh.cells=[100, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.01]]"])
-    assert run(one, f"{base}/1d", quiet=True, comm=comm) == 0
-    assert run(two, f"{base}/2d", quiet=True, comm=comm) == 0
-    return base
+    return run_scenes(tmp_path_factory, "strip", {
+        "1d": scene.load("compaction", STEADY + ["mesh.cells=200"]),
+        "2d": scene.load("compaction-2d", STEADY + ["mesh.cells=[100, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.01]]"])})
 
 
 def test_strip_steady_state_equals_1d(strip_runs):
@@ -300,17 +295,13 @@ def test_column_3d_equals_1d(tmp_path_factory):
     the solution is uniform across the column, and equal to the 1D one to the time tolerance
     (the time-error norm counts the transverse components of u_s, which are zero, so the step
     sequences differ)."""
-    from solver.run import run
-    comm = MPI.COMM_WORLD
-    base = comm.bcast(str(tmp_path_factory.mktemp("column")) if comm.rank == 0 else None, root=0)
     # degree 1: both sides share the discretisation, and the 3D Q3 kernel takes ~3 minutes to compile
     sets = ["Gamma2=1e-2", "time.t_end=0.05", "time.outputs=2", "solver.rtol=1e-6", "solver.atol=1e-6",
             "mesh.degree=1"]
-    box = scene.load("compaction-3d", sets + ["mesh.cells=[20, 1, 1]", "mesh.domain=[[0, 1], [0, 0.05], [0, 0.05]]"])
-    line = scene.load("compaction-3d", sets + ["mesh.cells=20", "mesh.domain=[0, 1]"])
-    assert run(box, f"{base}/3d", quiet=True, comm=comm) == 0
-    assert run(line, f"{base}/1d", quiet=True, comm=comm) == 0
-    if comm.rank != 0:
+    base = run_scenes(tmp_path_factory, "column", {
+        "3d": scene.load("compaction-3d", sets + ["mesh.cells=[20, 1, 1]", "mesh.domain=[[0, 1], [0, 0.05], [0, 0.05]]"]),
+        "1d": scene.load("compaction-3d", sets + ["mesh.cells=20", "mesh.domain=[0, 1]"])})
+    if MPI.COMM_WORLD.rank != 0:
         return
     t1, x1, v1 = fields.read(f"{base}/1d", "phi")
     t3, x3, v3 = fields.read(f"{base}/3d", "phi")
@@ -360,14 +351,10 @@ def test_rigid_body_modes_span_rigid_motions(dim):
 def test_fieldsplit_equals_direct(tmp_path_factory):
     """solver.linear = fieldsplit (Schur complement of mech by GAMG with the near-nullspace)
     solves the same Newton systems as LU: inlet-2d on 6 x 6 to t = 0.002, the same fields."""
-    from solver.run import run
-    comm = MPI.COMM_WORLD
-    base = comm.bcast(str(tmp_path_factory.mktemp("fs")) if comm.rank == 0 else None, root=0)
     sets = ["mesh.cells=[6, 6]", "mesh.degree=1", "time.t_end=0.002", "time.outputs=1"]
-    for linear in ("direct", "fieldsplit"):
-        assert run(scene.load("inlet-2d", sets + [f"solver.linear={linear}"]), f"{base}/{linear}",
-                   quiet=True, comm=comm) == 0
-    if comm.rank != 0:
+    base = run_scenes(tmp_path_factory, "fs", {linear: scene.load("inlet-2d", sets + [f"solver.linear={linear}"])
+                                               for linear in ("direct", "fieldsplit")})
+    if MPI.COMM_WORLD.rank != 0:
         return
     s = records.read_summary(f"{base}/fieldsplit")
     assert s["linear_iterations"] > 2 * s["newton_iterations"]      # it did iterate

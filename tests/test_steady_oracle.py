@@ -11,18 +11,15 @@ import pytest
 from mpi4py import MPI
 
 from engine import fields, records, scene
+from conftest import run_scenes
 from oracle.steady_compaction import solve
 
 SETS = ["Gamma2=1e-3", "kappa_c=1e4", "Theta=0.5", "time.outputs=2"]
 
 
 def _steady_error(tmp_path_factory, name, extra):
-    from solver.run import run
-    comm = MPI.COMM_WORLD
-    out = comm.bcast(str(tmp_path_factory.mktemp("steady")) if comm.rank == 0 else None, root=0)
-    sc = scene.load(name, SETS + extra)
-    assert run(sc, out, quiet=True, comm=comm) == 0
-    if comm.rank != 0:
+    out = run_scenes(tmp_path_factory, "steady", {"run": scene.load(name, SETS + extra)}) + "/run"
+    if MPI.COMM_WORLD.rank != 0:
         return None
     assert "steady state" in records.read_summary(out)["reason"]
     t, x, v = fields.read(out, "phi")
