@@ -227,8 +227,8 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
                                           shape=(mesh.geometry.dim,) if shape == "vector" else None))
     W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(elements))
     flags = meshes.periodic(scene.mesh)
-    tags = meshes.facet_tags(mesh) if (model.dirichlet or model.boundary) else None
-    bcs = dirichlet_conditions(model, W, tags, flags)
+    tags = meshes.facet_tags(mesh) if (scene.boundary or model.boundary) else None
+    bcs = dirichlet_conditions(model, W, tags, scene.boundary)
 
     mpc = dolfinx_mpc.MultiPointConstraint(W)
     relation = meshes.periodic_relation(mesh, flags)
@@ -237,6 +237,9 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
             n = model.components(name, mesh.topology.dim)
             for sub in ([W.sub(i)] if n == 1 else [W.sub(i).sub(c) for c in range(n)]):
                 mpc.create_periodic_constraint_geometrical(sub, *relation, bcs)
+    for face, role, kind, (what, name, comp) in model.conditions(scene.boundary):
+        if what == "tie":
+            tie_constraint(mpc, _subspace(model, W, name, comp, face), tags.find(meshes.TAGS[face]))
     mpc.finalize()
     V = mpc.function_space
 
@@ -247,8 +250,9 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
 
     time = dolfinx.fem.Constant(mesh, PETSc.ScalarType(scene.time["t0"]))
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags) if tags is not None else None
-    forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), constants,
-                        terms=scene.energy_terms, potentials=scene.potentials, ds=ds)
+    forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), {**constants, "t": time},
+                        terms=scene.energy_terms, potentials=scene.potentials, ds=ds,
+                        boundary=scene.boundary)
     if source is not None:
         extra = {"ds": ds} if "ds" in inspect.signature(source).parameters else {}
         forms = dataclasses.replace(forms, residual=forms.residual + source(ufl.TestFunctions(W), constants, time, **extra))
@@ -278,22 +282,47 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     return problem
 
 
-def dirichlet_conditions(model: Model, W, tags, periodic_flags) -> list:
-    """The model's homogeneous Dirichlet conditions on the tagged faces of W's mesh."""
-    mesh = W.mesh
-    fdim, gdim = mesh.topology.dim - 1, mesh.geometry.dim
+def _subspace(model: Model, W, name: str, comp, face: str):
+    """The sub-space of W of a field's component: None (a scalar field), "normal" (the face's)
+    or an index."""
+    i = model.fields.index(name)
+    if model.components(name, W.mesh.geometry.dim) == 1:
+        return W.sub(i)
+    return W.sub(i).sub(meshes.FACES[face][0] if comp == "normal" else comp)
+
+
+def dirichlet_conditions(model: Model, W, tags, boundary: dict) -> list:
+    """The homogeneous Dirichlet conditions ("fix") of the resolved [boundary] table on W."""
+    fdim = W.mesh.topology.dim - 1
     bcs = []
-    for name, component, faces in model.dirichlet:
-        i = model.fields.index(name)
-        n = model.components(name, gdim)
-        comps = range(n) if component is None else [component]
-        facets = np.concatenate([tags.find(meshes.TAGS[f]) for f in faces
-                                 if meshes.FACES[f][0] < gdim and not periodic_flags[meshes.FACES[f][0]]]
-                                + [np.zeros(0, dtype=np.int32)]).astype(np.int32)
-        for c in comps:
-            if c >= n:
-                continue
-            sub = W.sub(i) if n == 1 else W.sub(i).sub(c)
-            dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, facets)
+    for face, role, kind, (what, name, comp) in model.conditions(boundary):
+        if what != "fix":
+            continue
+        n = model.components(name, W.mesh.geometry.dim)
+        subs = [_subspace(model, W, name, comp, face)] if comp is not None or n == 1 else \
+            [W.sub(model.fields.index(name)).sub(c) for c in range(n)]
+        for sub in subs:
+            dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, tags.find(meshes.TAGS[face]))
             bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0), dofs, sub))
     return bcs
+
+
+def tie_constraint(mpc, sub, facets) -> None:
+    """All dofs of the sub-space on the facets equal to one of them (the one of least global
+    index, the master): a rigid plate's normal displacement, one unknown whose equation is the
+    sum of the rows it replaces (the plate's force balance)."""
+    W = mpc.V
+    comm = W.mesh.comm
+    dofs = dolfinx.fem.locate_dofs_topological(sub, W.mesh.topology.dim - 1, facets)
+    im, bs = W.dofmap.index_map, W.dofmap.index_map_bs
+    glob = im.local_to_global((dofs // bs).astype(np.int32)).astype(np.int64) * bs + dofs % bs
+    owned = dofs < im.size_local * bs
+    big = np.iinfo(np.int64).max
+    master = comm.allreduce(int(glob[owned].min()) if owned.any() else big, op=MPI.MIN)
+    if master == big:
+        raise ValueError("a tied face has no degrees of freedom")
+    owner = comm.allreduce(comm.rank if master in glob[owned] else comm.size, op=MPI.MIN)
+    slaves = dofs[glob != master].astype(np.int32)
+    n = slaves.size
+    mpc.add_constraint(W, slaves, np.full(n, master, dtype=np.int64), np.ones(n, dtype=PETSc.ScalarType),
+                       np.full(n, owner, dtype=np.int32), np.arange(n + 1, dtype=np.int32))

@@ -82,13 +82,31 @@ class Outputs:
         state.extra["fields_written"] = True
         self.last = t_out
 
+    def _interpolate(self, state, t):
+        """The state at t from TS's interpolant, and its time derivative (a central difference of
+        the interpolant, one-sided at the step's ends): an algebraic equation may hold u_t (the
+        poromechanics continuity equation holds du_s/dt), and the one of the step's end is not
+        that of t (measured: Mandel's problem, mu_l 2 % off at interpolated outputs)."""
+        ts, problem = state.ts, state.problem
+        h = 1e-4 * (state.t - state.t_prev)
+        lo, hi = max(t - h, state.t_prev), min(t + h, state.t)
+        a, b = self.y.duplicate(), self.y.duplicate()
+        ts.interpolate(lo, a)
+        ts.interpolate(hi, b)
+        b.axpy(-1.0, a)
+        b.scale(1.0 / (hi - lo))
+        problem.set_state(b, problem.u_t)
+        ts.interpolate(t, self.y)
+        problem.set_state(self.y)
+        a.destroy()
+        b.destroy()
+
     def accepted(self, state):
         problem = state.problem
         while self.times and self.times[0] <= state.t * (1 + 1e-12):
             t_out = self.times.pop(0)
             if t_out < state.t:
-                state.ts.interpolate(max(t_out, state.t_prev), self.y)
-                problem.set_state(self.y)
+                self._interpolate(state, max(t_out, state.t_prev))
                 problem.solve_algebraic()
             self.record(state, t_out)
             problem.set_state(state.x)

@@ -123,6 +123,7 @@ class Scene:
     parameter_expressions: dict = field(default_factory=dict)
     preset: str = "default"
     presets: dict = field(default_factory=dict)
+    boundary: dict = field(default_factory=dict)   # face -> {role: kind, value: number}, resolved
 
     def output_times(self) -> list[float]:
         t = self.time
@@ -143,7 +144,7 @@ class Scene:
                 "mesh": self.mesh, "initial": self.initial, "time": self.time,
                 "solver": self.solver, "checkpoint": self.checkpoint, "metrics": self.metrics,
                 "source": self.source, "parameter_expressions": self.parameter_expressions,
-                "preset": self.preset, "presets": self.presets}
+                "preset": self.preset, "presets": self.presets, "boundary": self.boundary}
 
 
 def available() -> dict[str, Path]:
@@ -187,6 +188,12 @@ def parse_set(items: list[str]) -> list[tuple[str, Any]]:
 
 
 def _apply_set(data: dict, key: str, value):
+    if key.startswith("boundary."):          # boundary.FACE.KEY
+        parts = key.split(".")
+        if len(parts) != 3:
+            raise SceneError(f"--set {key}: expected boundary.FACE.KEY, e.g. boundary.top.load")
+        data.setdefault("boundary", {}).setdefault(parts[1], {})[parts[2]] = value
+        return
     if "." in key:
         section, sub = key.split(".", 1)
         if section not in SCHEMA and section != "parameters":
@@ -387,7 +394,7 @@ def check_memory(scene) -> None:
 def validate(data: dict, source: str = "<dict>") -> Scene:
     data = copy.deepcopy(data)
     out: dict[str, Any] = {}
-    sections = set(SCHEMA) - {""} | {"parameters"}
+    sections = set(SCHEMA) - {""} | {"parameters", "boundary"}
     for key in data:
         if key not in SCHEMA[""] and key not in sections:
             raise SceneError(f"unknown key '{key}' (allowed: {', '.join(sorted(set(SCHEMA['']) | sections))})")
@@ -465,7 +472,59 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
     out["energy_terms"] = terms
 
     _check_cross(out, model)
+    out["boundary"] = _check_boundary(data.get("boundary", {}), model, out["mesh"], out["parameters"])
     return Scene(source=source, **out)
+
+
+def _check_boundary(given, model, mesh: dict, p: dict) -> dict:
+    """The [boundary] table resolved against the model's choices: every non-periodic face of the
+    mesh gets each role's kind (the scene's or the model's default) and its values.
+
+        [boundary.top]
+        skeleton = "plate"   # the model's kinds, e.g. fixed / rollers / free / plate
+        liquid = "sealed"    # e.g. sealed / drained / inflow
+        load = 1e-4          # a value of the model's (boundary_values)
+    """
+    if not isinstance(given, dict):
+        raise SceneError("[boundary] must be a table of faces, e.g. [boundary.top]")
+    if given and not model.boundary_kinds:
+        raise SceneError(f"[boundary]: model '{model.name}' has no boundary conditions to choose")
+    if not model.boundary_kinds:
+        return {}
+    d, flags = meshes.dim(mesh), meshes.periodic(mesh)
+    faces = [f for f, (a, _) in meshes.FACES.items() if a < d and not flags[a]]
+    for face, table in given.items():
+        if face not in meshes.FACES or meshes.FACES[face][0] >= d:
+            raise SceneError(f"boundary.{face}: not a face of a {d}D box (faces: "
+                             f"{', '.join(f for f, (a, _) in meshes.FACES.items() if a < d)})")
+        if face not in faces:
+            raise SceneError(f"boundary.{face}: the mesh is periodic in that direction (it has no such face)")
+        if not isinstance(table, dict):
+            raise SceneError(f"boundary.{face} must be a table, e.g. {{ skeleton = \"rollers\" }}")
+        for key in table:
+            if key not in model.boundary_kinds and key not in model.boundary_values:
+                raise SceneError(f"unknown key 'boundary.{face}.{key}' (allowed: "
+                                 f"{', '.join([*model.boundary_kinds, *model.boundary_values])})")
+    out = {}
+    for face in faces:
+        table = given.get(face, {})
+        default = model.boundary_defaults.get(face, model.boundary_defaults.get("*", {}))
+        res = {}
+        for role, kinds in model.boundary_kinds.items():
+            kind = table.get(role, default.get(role))
+            if kind not in kinds:
+                raise SceneError(f"boundary.{face}.{role} = {kind!r}: must be one of {', '.join(kinds)}")
+            res[role] = kind
+        for key, (dflt, check, _) in model.boundary_values.items():
+            value = _coerce(f"boundary.{face}.{key}", float, table.get(key, dflt))
+            _check(f"boundary.{face}.{key}", check, value)
+            res[key] = value
+        out[face] = res
+    if model.boundary_check is not None:
+        problem = model.boundary_check(out, d, flags, p)
+        if problem:
+            raise SceneError(f"[boundary]: {problem}")
+    return out
 
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
@@ -572,7 +631,7 @@ def from_resolved(data: dict) -> dict:
 #: the records of the run mean (its initial condition, the metric threshold, its name). A restart
 #: that changes one of these is refused (start a new run instead).
 RESTART_FIXED = ("name", "description", "model", "potentials", "energy_terms", "parameters",
-                 "parameter_expressions", "mesh", "initial", "metrics")
+                 "parameter_expressions", "mesh", "initial", "metrics", "boundary")
 #: The numerics a restart may change (time span and output times, solver settings and PETSc
 #: options, checkpoint cadence); each restart's changes are recorded in summary.json "segments".
 RESTART_FREE = ("time", "solver", "checkpoint")

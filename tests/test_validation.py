@@ -238,3 +238,38 @@ def test_poromechanics_warns_below_its_consistent_degree():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         scene.load("compaction-2d", [])
+
+
+# ---- boundary conditions per face (the deforming skeleton's [boundary] table)
+
+@pytest.mark.parametrize("sets, key", [
+    (["boundary.middle.skeleton=\"fixed\""], "boundary.middle"),
+    (["boundary.front.skeleton=\"fixed\""], "boundary.front"),                # no z faces in 2D
+    (["boundary.top.skeleton=\"glued\""], "boundary.top.skeleton"),
+    (["boundary.top.colour=1"], "boundary.top.colour"),
+    (["boundary.right.liquid=\"sealed\""], "no face is drained"),
+    (["boundary.left.skeleton=\"free\"", "boundary.right.skeleton=\"free\""], "direction 0"),
+    (["boundary.top.load=0.0", "boundary.top.ramp=0.0", "boundary.top.skeleton=\"plate\"",
+      "boundary.left.skeleton=\"fixed\""], "boundary.left"),                  # a fixed face pins the plate
+    (["boundary.top.ramp=0.0"], "ramp"),                                     # a step load cannot start
+    (["boundary.bottom.load=1.0"], "boundary.bottom"),                       # a load without a plate
+    (["boundary.top.ramp=-1.0"], "boundary.top.ramp"),
+    (["mesh.periodic=[false, true]"], "periodic in that direction"),        # no faces along y then
+    (["boundary.top.load=\"x\""], "boundary.top.load"),
+])
+def test_bad_boundary_refused(sets, key):
+    refused("mandel-2d", sets, key)
+
+
+def test_boundary_on_a_model_without_choices_refused():
+    refused("cavity", ["boundary.left.liquid=\"drained\""], "[boundary]")
+
+
+def test_boundary_defaults_and_set():
+    """Faces not named keep the model's defaults (the compaction of Fig. FDD); --set reaches
+    one face's key."""
+    b = scene.load("inlet-2d").boundary
+    assert b["left"] == {"skeleton": "fixed", "liquid": "inflow", "load": 0.0, "ramp": 0.0}
+    assert b["right"]["liquid"] == "drained" and b["top"]["skeleton"] == "rollers"
+    assert scene.load("mandel-2d", ["boundary.top.load=2e-4"]).boundary["top"]["load"] == 2e-4
+    assert set(scene.load("compaction-2d", ["mesh.periodic=[false, true]"]).boundary) == {"left", "right"}

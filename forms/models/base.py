@@ -66,20 +66,38 @@ class Model:
     # field -> (shape, degree offset): e.g. {"u_s": ("vector", 1)} is a vector field one degree
     # above the scene's mesh.degree (Taylor-Hood against the pressure-like potential); others scalar
     elements: Mapping[str, tuple] = field(default_factory=dict)
-    # homogeneous Dirichlet conditions: (field, component or None, faces); faces in periodic
-    # directions and components beyond the mesh dimension are skipped
-    dirichlet: Sequence[tuple] = ()
+    # What a scene may choose per face in its [boundary] table: role -> kind -> conditions, a
+    # condition being ("fix", field, component) (homogeneous Dirichlet) or ("tie", field, component)
+    # (the field equal along the face: one unknown, e.g. a rigid plate), component None (all),
+    # "normal" (the face's normal component) or an index; kinds without conditions are natural
+    # or the model's own boundary terms (build() gets boundary=, the resolved table)
+    boundary_kinds: Mapping[str, Mapping[str, tuple]] = field(default_factory=dict)
+    # role -> kind on each face the scene does not set: {"left": {...}, ..., "*": {...} (the rest)}
+    boundary_defaults: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
+    # numbers a face table may carry besides its kinds: key -> (default, (check, allowed), meaning)
+    boundary_values: Mapping[str, tuple] = field(default_factory=dict)
+    # what is wrong with a resolved [boundary] table (faces, mesh dim, periodic flags, parameters), or None
+    boundary_check: Callable[..., str | None] | None = field(default=None, repr=False)
     boundary: bool = False                     # build() takes ds=, the measure of the tagged faces
     safe_step: bool = False                    # Newton steps shortened to keep the positive quantities > 0
     consistent_degree: int = 1                 # lowest mesh.degree with a consistent discretisation (lower: a warning)
 
-    def forms(self, u, u_t, v, p, terms=None, potentials="derived", ds=None) -> Forms:
+    def forms(self, u, u_t, v, p, terms=None, potentials="derived", ds=None, boundary=None) -> Forms:
         if potentials not in self.potentials:
             raise ValueError(f"model {self.name} offers potentials {self.potentials}, not {potentials!r}")
         kw = {"potentials": potentials} if len(self.potentials) > 1 else {}
         if self.boundary:
             kw["ds"] = ds
+        if self.boundary_kinds:
+            kw["boundary"] = boundary
         return self.build(u, u_t, v, p, tuple(terms or self.terms), **kw)
+
+    def conditions(self, boundary: Mapping):
+        """(face, role, kind, condition) for every condition of a resolved [boundary] table."""
+        for face, table in boundary.items():
+            for role, kinds in self.boundary_kinds.items():
+                for cond in kinds[table[role]]:
+                    yield face, role, table[role], cond
 
     def components(self, name: str, dim: int) -> int:
         """Number of scalar components of a field on a dim-dimensional mesh."""

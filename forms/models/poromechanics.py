@@ -29,11 +29,19 @@ on the 1D compaction (200 cells, Gamma2 = 1e-3): Newton stagnates at residuals 1
 the damage switches on (the eliminated energy softens within W+ ~ kappa_c = 1e-8) and the run
 fails at t = 1.9e-3 with every line search; with d a field it runs to steady state.
 
-Boundaries (flow along x, the compaction of Fig. FDD): liquid enters through the left face
-with the flux Q0 (w_l.n = -Q0) where |y - inlet_y| <= inlet_width/2 (the whole face in 1D and
-for a wide inlet; elsewhere the left face is impermeable), the right face is drained (mu_l = 0); the solid does not move on the
-left and right faces (u_s = 0) and slides on the others (rollers: u_s.n = 0); periodic
-directions have no faces.
+Boundaries: each face has a skeleton kind and a liquid kind (the scene's [boundary] table;
+periodic directions have no faces). Skeleton: "fixed" (u_s = 0), "rollers" (u_s.n = 0, no
+shear traction), "free" (no traction) or "plate" (a rigid, frictionless plate: u_s.n one
+unknown along the face, pressed with the mean normal stress `load`, which rises linearly from
+0 over the time `ramp` so that the packing starts at rest in equilibrium). Liquid: "sealed"
+(w_l.n = 0), "drained" (mu_l = 0) or "inflow" (w_l.n = -Q0 where the face's tangential
+coordinate, y on left/right and x on the others, is within inlet_width/2 of inlet_y; the whole
+face in 1D; sealed elsewhere). The defaults are the compaction of Fig. FDD (flow along x):
+inflow and fixed on the left, drained and fixed on the right, rollers and sealed elsewhere.
+The mesh is Eulerian: on a free or plate face the solid crosses the fixed boundary (u_s.n != 0),
+exact to first order in the strain only (the small-strain problems, e.g. Mandel's); there the
+continuity equation's boundary term is the solid's own flux v_s.n, so that the liquid's flux
+relative to the solid is what the liquid kind sets.
 """
 from __future__ import annotations
 
@@ -47,7 +55,7 @@ from forms.models.base import Forms, Model
 grad, inner, div = ufl.grad, ufl.inner, ufl.div
 
 
-def build(u, u_t, v, p, terms, ds):
+def build(u, u_t, v, p, terms, ds, boundary):
     us, phi, nu_l, mu_l, d = u
     zeta, r, s, q, e = v
     domain = ufl.domain.extract_unique_domain(phi)
@@ -67,8 +75,16 @@ def build(u, u_t, v, p, terms, ds):
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,), dxn) \
         + (nu_l * inner(ufl.diff(g, G), dG) + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
-        + inner(v_s + w_l, grad(q)) * dxn + p["Q0"] * inlet(domain, p) * q * ds(TAGS["left"]) \
-        + weak_derivative(f, D, Gd, e, dxn)
+        + inner(v_s + w_l, grad(q)) * dxn + weak_derivative(f, D, Gd, e, dxn)
+    n = ufl.FacetNormal(domain)
+    for face, b in boundary.items():
+        where = ds(TAGS[face])
+        if b["liquid"] == "inflow":
+            residual += p["Q0"] * inlet(domain, p, face) * q * where
+        if b["skeleton"] in ("free", "plate") and b["liquid"] != "drained":
+            residual -= inner(v_s, n) * q * where
+        if b["skeleton"] == "plate" and b["load"] != 0:
+            residual += plate_load(b, p["t"]) * inner(zeta, n) * where
     x = ufl.SpatialCoordinate(domain)
     J = (1 - p["phi0"]) / (1 - phi)      # = det F by the constraint; continuous, unlike det F itself
     outputs = {"phi": phi, "phi_s": 1 - phi, "d": d, "J": J, "mu_l": mu_l,
@@ -81,13 +97,50 @@ def build(u, u_t, v, p, terms, ds):
                  positive={"phi_l": phi, "phi_s": 1 - phi, "det_F_inv": ufl.det(eulerian.inverse_gradient(G))})
 
 
-def inlet(domain, p):
-    """1 on the inlet of the left face (|y - inlet_y| <= inlet_width/2), 0 elsewhere; the whole
-    face in 1D."""
+def inlet(domain, p, face):
+    """1 on the inlet of an inflow face (its tangential coordinate, y on left/right and x on the
+    others, within inlet_width/2 of inlet_y), 0 elsewhere; the whole face in 1D."""
     x = ufl.SpatialCoordinate(domain)
     if ufl.shape(x)[0] == 1:
         return 1.0
-    return ufl.conditional(ufl.le(abs(x[1] - p["inlet_y"]), p["inlet_width"] / 2), 1.0, 0.0)
+    along = x[1] if face in ("left", "right") else x[0]
+    return ufl.conditional(ufl.le(abs(along - p["inlet_y"]), p["inlet_width"] / 2), 1.0, 0.0)
+
+
+def plate_load(b, t):
+    """The plate's mean normal stress (compressive > 0) at time t: load min(1, t/ramp)."""
+    if b["ramp"] == 0:
+        return b["load"]
+    return b["load"] * ufl.min_value(1.0, t / b["ramp"])
+
+
+def check_boundary(faces, dim, periodic, p):
+    """What makes a [boundary] table unusable, or None."""
+    from engine.mesh import FACES
+    if not any(b["liquid"] == "drained" for b in faces.values()):
+        return ("no face is drained (liquid = \"drained\"): the liquid is incompressible and its "
+                "pressure would be defined only up to a constant")
+    for a in range(dim):
+        if not any(b["skeleton"] == "fixed" or (b["skeleton"] in ("rollers", "plate") and FACES[f][0] == a)
+                   for f, b in faces.items()):
+            return (f"nothing holds the skeleton along direction {a}: fix a face (skeleton = \"fixed\") "
+                    "or put rollers on a face normal to it")
+    for f, b in faces.items():
+        if b["skeleton"] != "plate":
+            if b["load"] != 0 or b["ramp"] != 0:
+                return f"boundary.{f}: load and ramp belong to a plate (skeleton = \"plate\")"
+            continue
+        if any(periodic):
+            return f"boundary.{f}: a plate needs a mesh without periodic directions"
+        if b["load"] != 0 and b["ramp"] == 0:
+            return (f"boundary.{f}: a load applied at once cannot start from rest (the equilibrium is "
+                    "algebraic in u_s): set ramp > 0, the time over which the load rises")
+        a = FACES[f][0]
+        for g, c in faces.items():
+            if FACES[g][0] != a and c["skeleton"] == "fixed":
+                return (f"boundary.{g}: a fixed face next to the plate on {f} would pin the plate "
+                        "(use rollers)")
+    return None
 
 
 def initial(p, init, eta):
@@ -121,6 +174,12 @@ MODEL = Model(
     fieldsplit_options=FIELDSPLIT,
     columns=("delta", "phi_at_1", "rms_sharp_interface", "d_max"), 
     elements={"u_s": ("vector", 1), "phi": ("scalar", 1), "nu_l": ("scalar", 1), "d": ("scalar", 1)},
-    dirichlet=(("u_s", None, ("left", "right")), ("u_s", 1, ("bottom", "top")), ("u_s", 2, ("back", "front")),
-               ("mu_l", None, ("right",))),
-    boundary=True, safe_step=True, consistent_degree=2)
+    boundary_kinds={"skeleton": {"fixed": (("fix", "u_s", None),), "rollers": (("fix", "u_s", "normal"),),
+                                 "free": (), "plate": (("tie", "u_s", "normal"),)},
+                    "liquid": {"sealed": (), "drained": (("fix", "mu_l", None),), "inflow": ()}},
+    boundary_defaults={"left": {"skeleton": "fixed", "liquid": "inflow"},
+                       "right": {"skeleton": "fixed", "liquid": "drained"},
+                       "*": {"skeleton": "rollers", "liquid": "sealed"}},
+    boundary_values={"load": (0.0, None, "plate: mean compressive normal stress"),
+                     "ramp": (0.0, (lambda v: v >= 0, ">= 0"), "plate: time over which the load rises from 0")},
+    boundary_check=check_boundary, boundary=True, safe_step=True, consistent_degree=2)
