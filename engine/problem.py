@@ -50,6 +50,8 @@ class Problem:
     positivity: dict = field(default_factory=dict)  # name -> (Function, Expression), must stay > 0
     assemblies: dict = field(default_factory=lambda: {"residual": 0, "jacobian": 0})
     _algebraic: tuple | None = None
+    _undrained: tuple | None = None
+    _keep: list = field(default_factory=list)     # compiled forms and PETSc objects of the solvers above
 
     @property
     def comm(self):
@@ -72,21 +74,51 @@ class Problem:
         if self.bcs:
             dolfinx.fem.petsc.set_bc(F, self.bcs, x, -1.0)
 
+    def initialise(self) -> int:
+        """The consistent start of a fresh run: the undrained equilibrium of the initial state if
+        the model asks for it (Model.undrained_start), else its algebraic equations solved."""
+        return self.solve_undrained() if self.model.undrained_start else self.solve_algebraic()
+
     def solve_algebraic(self) -> int:
         """Solve the algebraic equations (potentials, damage) for the algebraic fields, the
         evolving fields held at their current values: a consistent start for the DAE, and
         consistent algebraic fields at interpolated output times. Returns Newton iterations."""
         if self._algebraic is None:
             self._algebraic = self._make_algebraic_solver()
-        snes, x = self._algebraic
+        return self._solve(self._algebraic, "the algebraic equations")
+
+    def solve_undrained(self) -> int:
+        """The undrained equilibrium of the current state: every equation with the fluxes
+        relative to the solid switched off (the constant p["drained"] = 0) and u_t = u - u_now,
+        i.e. the instantaneous jump of the skeleton in which no fluid moves relative to it (the
+        solid carries the gas, the mixture's volume is kept) to mechanical equilibrium, the
+        pressure its multiplier. A state out of equilibrium cannot start otherwise (the
+        equilibrium is algebraic in u_s: the first step would have to jump)."""
+        if self._undrained is None:
+            self._undrained = self._make_undrained_solver()
+        drained = self.constants["drained"]
+        drained.value = 0.0
+        try:
+            return self._solve(self._undrained, "the undrained equilibrium of the initial state")
+        finally:
+            drained.value = 1.0
+
+    def _solve(self, solver, what: str) -> int:
+        snes, x = solver
         self.get_state(x)
         self.u0.x.array[:] = self.u.x.array
         snes.solve(None, x)
         its, reason = snes.getIterationNumber(), snes.getConvergedReason()
         self.set_state(x)
         if reason < 0:
-            raise RuntimeError(f"could not solve the algebraic equations (SNES reason {reason})")
+            raise RuntimeError(f"could not solve {what} (SNES reason {reason})")
         return its
+
+    def _make_undrained_solver(self):
+        if not hasattr(self, "u0"):
+            self.u0 = dolfinx.fem.Function(self.V)
+        R = ufl.replace(self.forms.residual, {self.u_t: self.u - self.u0})
+        return self._newton(R, "undrained_")
 
     def _make_algebraic_solver(self):
         model, W = self.model, self.W
@@ -98,11 +130,17 @@ class Problem:
             comps += [v[k + c] if f in model.algebraic else 0 for c in range(n)]
             k += n
         keep = ufl.as_vector(comps) if len(comps) > 1 else comps[0]
-        self.u0 = dolfinx.fem.Function(self.V)
+        if not hasattr(self, "u0"):
+            self.u0 = dolfinx.fem.Function(self.V)
         us, u0s, vs = ufl.split(self.u), ufl.split(self.u0), ufl.split(v)
         hold = sum(ufl.inner(us[i] - u0s[i], vs[i]) * ufl.dx
                    for i, f in enumerate(model.fields) if f not in model.algebraic)
         R = ufl.replace(self.forms.residual, {v: keep}) + hold
+        return self._newton(R, "algebraic_")
+
+    def _newton(self, R, prefix: str):
+        """A Newton solver (MUMPS LU, tight tolerances) of the form R(u) = 0 on the constrained space."""
+        W = self.W
         Rf = dolfinx.fem.form(R)
         Jf = dolfinx.fem.form(ufl.derivative(R, self.u, ufl.TrialFunction(W)))
         F, A = self.create_vector(), dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0)
@@ -120,7 +158,7 @@ class Problem:
             dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0, A=P)
 
         snes = PETSc.SNES().create(self.comm)
-        snes.setOptionsPrefix("algebraic_")
+        snes.setOptionsPrefix(prefix)
         snes.setFunction(fun, F)
         snes.setJacobian(jacf, A, A)
         snes.setTolerances(rtol=1e-12, atol=1e-11, max_it=50)
@@ -129,10 +167,10 @@ class Problem:
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         opts = PETSc.Options()
-        if not opts.hasName("algebraic_mat_mumps_icntl_14"):   # working space, as in engine.stepping
-            opts["algebraic_mat_mumps_icntl_14"] = 100
+        if not opts.hasName(f"{prefix}mat_mumps_icntl_14"):   # working space, as in engine.stepping
+            opts[f"{prefix}mat_mumps_icntl_14"] = 100
         snes.setFromOptions()
-        self._keep = (Rf, Jf, F, A)
+        self._keep.append((Rf, Jf, F, A))
         return snes, self.create_vector()
 
     def n_owned(self):
@@ -228,7 +266,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(elements))
     flags = meshes.periodic(scene.mesh)
     tags = meshes.facet_tags(mesh) if (scene.boundary or model.boundary) else None
-    bcs = dirichlet_conditions(model, W, tags, scene.boundary)
+    bcs = dirichlet_conditions(model, W, tags, scene.boundary) + pinned_conditions(model, W, flags)
 
     mpc = dolfinx_mpc.MultiPointConstraint(W)
     relation = meshes.periodic_relation(mesh, flags)
@@ -250,7 +288,10 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
 
     time = dolfinx.fem.Constant(mesh, PETSc.ScalarType(scene.time["t0"]))
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags) if tags is not None else None
-    forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), {**constants, "t": time},
+    # engine-provided: the time, and the switch of the fluxes relative to the solid (1; 0 in
+    # the undrained start, Problem.solve_undrained)
+    provided = {"t": time, "drained": dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))}
+    forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), {**constants, **provided},
                         terms=scene.energy_terms, potentials=scene.potentials, ds=ds,
                         boundary=scene.boundary)
     if source is not None:
@@ -262,7 +303,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     sub_maps = [W.sub(i).collapse()[1] for i in range(len(model.fields))]
     problem = Problem(
         scene=scene, model=model, mesh=mesh, W=W, mpc=mpc, u=u, u_t=u_t, shift=shift, time=time,
-        constants=constants, forms=forms,
+        constants={**constants, "drained": provided["drained"]}, forms=forms,
         residual=dolfinx.fem.form(forms.residual), jacobian=dolfinx.fem.form(jac),
         energy=dolfinx.fem.form(forms.energy),
         totals={k: dolfinx.fem.form(f) for k, f in forms.totals.items()},
@@ -303,6 +344,35 @@ def dirichlet_conditions(model: Model, W, tags, boundary: dict) -> list:
             [W.sub(model.fields.index(name)).sub(c) for c in range(n)]
         for sub in subs:
             dofs = dolfinx.fem.locate_dofs_topological(sub, fdim, tags.find(meshes.TAGS[face]))
+            bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0), dofs, sub))
+    return bcs
+
+
+def pinned_conditions(model: Model, W, periodic_flags) -> list:
+    """The model's pinned fields held at 0 (every component) at one mesh vertex, the one nearest
+    the centre of a box periodic in every direction. Not on a periodic face: dolfinx_mpc adds a
+    slave's row to its master's after the Dirichlet rows are set (measured: a pin at the lower
+    corner, a periodic master, left its row polluted and Newton stalled)."""
+    if not model.pinned or not all(periodic_flags):
+        return []
+    mesh = W.mesh
+    box = meshes.bounding_box(mesh)
+    centre = np.array([(a + b) / 2 for a, b in box])
+    x = mesh.geometry.x[:, : centre.size]
+    dist = np.linalg.norm(x - centre, axis=1) if x.size else np.zeros(0)
+    mine = (float(dist.min()), *x[np.argmin(dist)]) if dist.size else (np.inf,) * (1 + centre.size)
+    best = min(mesh.comm.allgather(mine))
+    point = np.array(best[1:])
+    scale = max(b - a for a, b in box)
+
+    def at(xx):
+        return np.all(np.abs(xx[: point.size].T - point) < 1e-10 * scale, axis=1)
+    bcs = []
+    for name in model.pinned:
+        i = model.fields.index(name)
+        n = model.components(name, mesh.geometry.dim)
+        for sub in [W.sub(i)] if n == 1 else [W.sub(i).sub(c) for c in range(n)]:
+            dofs = dolfinx.fem.locate_dofs_geometrical((sub, sub.collapse()[0]), at)[0]
             bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0), dofs, sub))
     return bcs
 

@@ -54,12 +54,14 @@ def virtual_du(G, zeta):
     return inverse_gradient(G) * zeta
 
 
-def state(phi_l, grad_l, G, d, grad_d) -> energy.State:
-    """The tensor-form state of a liquid-solid mixture (no gas): phi_l is the porosity, F from
-    G = grad u_s, grad0 d = F^T grad d (the Lagrangian gradient)."""
+def state(phi_l, grad_l, G, d, grad_d, phi_g=0, grad_g=0) -> energy.State:
+    """The tensor-form state of the mixture: liquid fraction phi_l, gas fraction phi_g (0: a
+    liquid-solid mixture, phi_l the porosity), F from G = grad u_s, grad0 d = F^T grad d (the
+    Lagrangian gradient)."""
     F = deformation(G)
     zero = ufl.zero((3,))
-    return energy.State(phi_g=0, phi_l=phi_l, phi_s=1 - phi_l, grad_phi_g=zero,
+    return energy.State(phi_g=phi_g, phi_l=phi_l, phi_s=1 - phi_l - phi_g,
+                        grad_phi_g=zero if _is_number(grad_g) else embed_vector(grad_g),
                         grad_phi_l=embed_vector(grad_l), F=embed_matrix(F), stretches=None,
                         d=d, grad0_d=embed_vector(F.T * grad_d) if not _is_number(grad_d) else zero,
                         C=F.T * F)

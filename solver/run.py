@@ -87,7 +87,7 @@ def _start_fresh(scene, outdir, comm):
         box = meshes.bounding_box(problem.mesh)
         eta = perturbation(scene.initial, box, comm, meshes.periodic(scene.mesh))
         interpolate_fields(problem, initial_values(scene, eta))
-        problem.solve_algebraic()
+        problem.initialise()
     except (RuntimeError, ValueError, PETSc.Error) as e:
         _setup_failed(scene, outdir, comm, f"set-up of the initial state failed: {e}")
     t0 = scene.time["t0"]

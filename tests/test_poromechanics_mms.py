@@ -96,7 +96,7 @@ def mms_errors(n, degree):
         u = _ufl_fields(X, tv)
         u_t = [ufl.diff(f, tv) for f in u]
         q = dict(p, Q0=0.0)      # no inflow: the boundary term vanishes
-        return -model.forms(u, u_t, v, q, terms=sc.energy_terms, ds=ds).residual
+        return -model.forms(u, u_t, v, q, terms=sc.energy_terms, ds=ds, boundary=sc.boundary).residual
 
     pb = build(sc, MPI.COMM_WORLD, source=source)
     interpolate_fields(pb, {

@@ -79,6 +79,12 @@ class Model:
     # what is wrong with a resolved [boundary] table (faces, mesh dim, periodic flags, parameters), or None
     boundary_check: Callable[..., str | None] | None = field(default=None, repr=False)
     boundary: bool = False                     # build() takes ds=, the measure of the tagged faces
+    # fields held at 0 at one vertex (nearest the centre) of a box periodic in every direction
+    # (their nullspace there: a uniform translation, a constant pressure)
+    pinned: Sequence[str] = ()
+    # a fresh run starts from the undrained equilibrium of its initial state (its forms scale
+    # every flux relative to the solid by p["drained"]; Problem.solve_undrained)
+    undrained_start: bool = False
     safe_step: bool = False                    # Newton steps shortened to keep the positive quantities > 0
     consistent_degree: int = 1                 # lowest mesh.degree with a consistent discretisation (lower: a warning)
 

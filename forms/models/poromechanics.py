@@ -70,7 +70,8 @@ def build(u, u_t, v, p, terms, ds, boundary):
     g = eulerian.porosity(G, p)
     dG = grad(eulerian.virtual_du(G, zeta))
     v_s = eulerian.solid_velocity(G, u_t[0])
-    w_l = -phi * grad(mu_l)
+    drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
+    w_l = -drained * phi * grad(mu_l)
     e_x = ufl.unit_vector(0, ufl.shape(us)[0])
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,), dxn) \
@@ -80,7 +81,7 @@ def build(u, u_t, v, p, terms, ds, boundary):
     for face, b in boundary.items():
         where = ds(TAGS[face])
         if b["liquid"] == "inflow":
-            residual += p["Q0"] * inlet(domain, p, face) * q * where
+            residual += drained * p["Q0"] * inlet(domain, p, face) * q * where
         if b["skeleton"] in ("free", "plate") and b["liquid"] != "drained":
             residual -= inner(v_s, n) * q * where
         if b["skeleton"] == "plate" and b["load"] != 0:
@@ -182,4 +183,4 @@ MODEL = Model(
                        "*": {"skeleton": "rollers", "liquid": "sealed"}},
     boundary_values={"load": (0.0, None, "plate: mean compressive normal stress"),
                      "ramp": (0.0, (lambda v: v >= 0, ">= 0"), "plate: time over which the load rises from 0")},
-    boundary_check=check_boundary, boundary=True, safe_step=True, consistent_degree=2)
+    boundary_check=check_boundary, boundary=True, undrained_start=True, safe_step=True, consistent_degree=2)

@@ -1,0 +1,142 @@
+"""Gas, liquid and a deforming, damageable skeleton in 2D/3D on a fixed Eulerian mesh: the
+cavity formation of the paper (section "Numerical Simulations", Fig. Cavity Formation) with
+the solid's displacement a field, in a periodic box (appendix Model Summary in tensor form).
+
+Unknowns: the periodic part u of the solid's Eulerian displacement u_s = E0 x + u (E0 the
+mean displacement gradient of the compressed base state, below), the gas fraction phi_g, the
+porosity phi, the exchange potentials nu_g = delta E/delta phi_g and nu_l = delta E/delta phi_l
+(phi_l = phi - phi_g; the derivatives at fixed deformation, as in 1D), the liquid's chemical
+potential mu_l = p + Psi_l (the multiplier of the no-void constraint) and the damage d; all on
+the nodes of u's element but mu_l (one degree lower). E = integral of f dx, f = psi/J.
+
+The equations are the stationarity conditions of the Rayleighian
+    dE/dt + integral (|w_g|^2/(2 Mr phi_g) + |w_l|^2/(2 phi_l)) - integral mu_l div(v_s + w_g + w_l)
+over v_s, the fluxes relative to the solid w_g, w_l and mu_l, with the kinematics of
+forms.eulerian and the gas carried by the solid (d phi_g/dt = -div(phi_g v_s + w_g)):
+  constraint   phi = 1 - (1 - phi0) det(I - grad u_s)                      (Eq. Incompressibility)
+  potentials   nu_a = df/dphi_a - div df/dgrad(phi_a), a = g, l            (Eqs. Capillary definition)
+  fluxes       w_g = -Mr phi_g grad mu_g, w_l = -phi_l grad mu_l,
+               mu_g = nu_g - nu_l + mu_l                                  (Eq. Darcy-like)
+  gas          d phi_g/dt + div(phi_g v_s + w_g) = 0                       (Eq. Gas evolution)
+  equilibrium  phi_g zeta.grad(nu_g - nu_l) + nu_l dphi[zeta] + df/dgrad(u_s) : grad(F^-1 zeta)
+               = mu_l div zeta for all zeta                                 (Eqs. momentumconservation)
+  continuity   div(v_s + w_g + w_l) = 0, v_s = F du/dt                    (Eq. Q equation)
+  damage       delta E/delta d = 0                                          (Eq. d elliptic)
+so that dE/dt = -integral (Mr phi_g |grad mu_g|^2 + phi_l |grad mu_l|^2). With phi_g = 0 this
+is the poromechanics model; in 1D its mu_g - mu_l = nu_g - nu_l is the 1D model's (Eqs. PhiGND,
+PhiND: the potentials there come from eliminating mu_l with the uniaxial equilibrium).
+
+Base state: the packing compressed uniaxially along x to the porosity phi0 - |phi_star| of the
+1D scene, I - grad(E0 x) = diag((1 - phi0 + |phi_star|)/(1 - phi0), 1, 1): a perturbation along x
+only is then the 1D problem (lateral stretches 1). Along another direction the base state is
+not uniaxial and a plane wave sees other moduli.
+
+The box is periodic: a uniform translation of everything and a constant added to mu_l change
+nothing (the dissipation sees relative motion only), so u and mu_l are pinned at the box's
+centre vertex (Model.pinned). The solid's frame: the solid at that node does not move (the 1D
+model's frame is a zero mixture velocity; they differ by a uniform drift).
+"""
+from __future__ import annotations
+
+import numpy as np
+import ufl
+
+from analysis.snapshot import extrema, regions
+from forms import energy, eulerian
+from forms.gradient_flow import exchange_potentials, lumped, weak_derivative
+from forms.models.base import Forms, Model
+
+grad, inner, div = ufl.grad, ufl.inner, ufl.div
+
+
+def mean_gradient(p, n):
+    """E0: the displacement gradient of the base state, uniaxial along x (n x n)."""
+    e = -abs(p["phi_star"]) / (1 - p["phi0"])     # 1 - (1 - phi_b)/(1 - phi0), phi_b = phi0 - |phi_star|
+    return ufl.as_matrix([[e if (i, j) == (0, 0) else 0.0 for j in range(n)] for i in range(n)])
+
+
+def build(u, u_t, v, p, terms):
+    us, phi_g, phi, nu_g, nu_l, mu_l, d = u
+    zeta, q, r, sg, sl, qq, e = v
+    n = ufl.shape(us)[0]
+    G = ufl.variable(mean_gradient(p, n) + grad(us))
+    Pg, Gg = ufl.variable(phi_g), ufl.variable(grad(phi_g))
+    Pl, Gl = ufl.variable(phi - phi_g), ufl.variable(grad(phi) - grad(phi_g))
+    D, Gd = ufl.variable(d), ufl.variable(grad(d))
+    st = eulerian.state(Pl, Gl, G, D, Gd, phi_g=Pg, grad_g=Gg)
+    f = energy.psi(st, p, terms) / st.J
+    dxn = lumped(zeta)
+
+    g = eulerian.porosity(G, p)
+    dG = grad(eulerian.virtual_du(G, zeta))
+    v_s = eulerian.solid_velocity(G, u_t[0])
+    phi_l = phi - phi_g
+    drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
+    w_g = -drained * p["Mr"] * phi_g * grad(nu_g - nu_l + mu_l)
+    w_l = -drained * phi_l * grad(mu_l)
+    residual = (phi - g) * r * dxn \
+        + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (sg, sl), dxn) \
+        + (phi_g * inner(zeta, grad(nu_g - nu_l)) + nu_l * inner(ufl.diff(g, G), dG)
+           + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
+        + (u_t[1] * q - inner(phi_g * v_s + w_g, grad(q))) * dxn \
+        + inner(v_s + w_g + w_l, grad(qq)) * dxn \
+        + weak_derivative(f, D, Gd, e, dxn)
+    x = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(phi))
+    J = (1 - p["phi0"]) / (1 - phi)
+    outputs = {"phi_g": phi_g, "phi": phi, "phi_l": phi_l, "phi_s": 1 - phi, "d": d, "J": J,
+               "mu_l": mu_l, "nu_g": nu_g, "nu_l": nu_l}
+    u_full = mean_gradient(p, n) * x + us
+    for i in range(n):                   # the solid's reference coordinates: deformed grid lines
+        outputs[f"X_{i}"] = x[i] - u_full[i]
+    return Forms(residual=residual, energy=f * dxn,
+                 totals={"gas": phi_g * dxn, "solid": (1 - phi) * dxn},
+                 outputs=outputs,
+                 positive={"phi_g": phi_g, "phi_l": phi_l, "phi_s": 1 - phi,
+                           "det_F_inv": ufl.det(eulerian.inverse_gradient(G))})
+
+
+def initial(p, init, eta):
+    """The compressed base state at rest (u = 0), phi_g = S0 phi0 + eta (the 1D scene's)."""
+    mean = p["S0"] * p["phi0"]
+    return {"phi_g": lambda x: mean + eta(x), "phi": p["phi0"] - abs(p["phi_star"])}
+
+
+def metrics(snap, scene):
+    """Cavities: the connected regions with phi_s < threshold (periodic images joined), their
+    number, areas (node count times the node area of the uniform grid) and equivalent radii;
+    the packing (median phi_s outside them); extrema."""
+    phi_s = snap.values["phi_s"]
+    cav = phi_s < scene.metrics["threshold"]
+    regs = regions(snap, cav)
+    lengths = [hi - lo for lo, hi in snap.domain]
+    reps = np.unique(np.round(np.mod(snap.x - [lo for lo, _ in snap.domain], lengths) / (1e-7 * max(lengths)))
+                     .astype(np.int64), axis=0).shape[0]
+    node_area = float(np.prod(lengths)) / reps
+    areas = []
+    for nodes in regs:
+        key = np.round(np.mod(snap.x[nodes] - [lo for lo, _ in snap.domain], lengths) / (1e-7 * max(lengths)))
+        areas.append(np.unique(key.astype(np.int64), axis=0).shape[0] * node_area)
+    dim = snap.dim
+    radius = [(a / np.pi) ** 0.5 if dim == 2 else (3 * a / (4 * np.pi)) ** (1 / 3) for a in areas]
+    packing = phi_s[~cav]
+    out = {"cavities": len(areas), "cavity_areas": areas,
+           "cavity_area_mean": float(np.mean(areas)) if areas else 0.0,
+           "cavity_radius_mean": float(np.mean(radius)) if radius else 0.0,
+           "packing_phi_s": float(np.median(packing)) if packing.size else float("nan")}
+    out.update(extrema(snap, ("phi_g", "phi_s", "d", "J")))
+    return out
+
+
+PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
+              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d")
+
+MODEL = Model(
+    name="three-phase-poromechanics", fields=("u_s", "phi_g", "phi", "nu_g", "nu_l", "mu_l", "d"),
+    algebraic=("phi", "nu_g", "nu_l", "mu_l", "d"),
+    terms=("mix", "elastic", "damage", "interface"), parameters=PARAMETERS,
+    build=build, initial=initial, metrics=metrics, dims=(1, 2, 3), periodic_only=True,
+    splits={"mech": ("u_s",), "transport": ("phi_g", "phi", "nu_g", "nu_l", "mu_l", "d")},
+    columns=("cavities", "cavity_radius_mean", "packing_phi_s", "phi_g_max", "d_max"),
+    elements={"u_s": ("vector", 1), "phi_g": ("scalar", 1), "phi": ("scalar", 1), "nu_g": ("scalar", 1),
+              "nu_l": ("scalar", 1), "d": ("scalar", 1)},
+    pinned=("u_s", "mu_l"), undrained_start=True, safe_step=True, consistent_degree=2)
