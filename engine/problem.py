@@ -349,30 +349,31 @@ def dirichlet_conditions(model: Model, W, tags, boundary: dict) -> list:
 
 
 def pinned_conditions(model: Model, W, periodic_flags) -> list:
-    """The model's pinned fields held at 0 (every component) at one mesh vertex, the one nearest
-    the centre of a box periodic in every direction. Not on a periodic face: dolfinx_mpc adds a
-    slave's row to its master's after the Dirichlet rows are set (measured: a pin at the lower
-    corner, a periodic master, left its row polluted and Newton stalled)."""
+    """The model's pinned fields held at 0 (every component) at one node of their element, the
+    one nearest the centre of a box periodic in every direction. Not on a periodic face:
+    dolfinx_mpc adds a slave's row to its master's after the Dirichlet rows are set (measured:
+    a pin at the lower corner, a periodic master, left its row polluted and Newton stalled);
+    on a strip one cell wide only the element's interior nodes are off the faces."""
     if not model.pinned or not all(periodic_flags):
         return []
     mesh = W.mesh
     box = meshes.bounding_box(mesh)
     centre = np.array([(a + b) / 2 for a, b in box])
-    x = mesh.geometry.x[:, : centre.size]
-    dist = np.linalg.norm(x - centre, axis=1) if x.size else np.zeros(0)
-    mine = (float(dist.min()), *x[np.argmin(dist)]) if dist.size else (np.inf,) * (1 + centre.size)
-    best = min(mesh.comm.allgather(mine))
-    point = np.array(best[1:])
     scale = max(b - a for a, b in box)
-
-    def at(xx):
-        return np.all(np.abs(xx[: point.size].T - point) < 1e-10 * scale, axis=1)
     bcs = []
     for name in model.pinned:
         i = model.fields.index(name)
         n = model.components(name, mesh.geometry.dim)
         for sub in [W.sub(i)] if n == 1 else [W.sub(i).sub(c) for c in range(n)]:
-            dofs = dolfinx.fem.locate_dofs_geometrical((sub, sub.collapse()[0]), at)[0]
+            V, _ = sub.collapse()
+            x = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local, : centre.size]
+            dist = np.linalg.norm(x - centre, axis=1)
+            mine = (float(dist.min()), *x[np.argmin(dist)]) if dist.size else (np.inf,) * (1 + centre.size)
+            point = np.array(min(mesh.comm.allgather(mine))[1:])
+
+            def at(xx, point=point):
+                return np.all(np.abs(xx[: point.size].T - point) < 1e-10 * scale, axis=1)
+            dofs = dolfinx.fem.locate_dofs_geometrical((sub, V), at)[0]
             bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0), dofs, sub))
     return bcs
 
