@@ -57,3 +57,59 @@ def test_interval_equals_the_1d_cavity_model(interval_runs):
     E = np.array([e for _, e in s2["free_energy"]])
     assert E[-1] < E[0] - 0.1
     assert np.all(np.diff(E) <= 1e-4 * np.abs(E).max())
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a dense 2 x 2 eigenproblem and a 1D run")
+@pytest.mark.parametrize("n", [9, 20], ids=["unstable-n9", "stable-n20"])
+def test_single_mode_grows_at_lsa_rate(n):
+    """A small Fourier mode on the interval grows at the rate of the linear stability analysis
+    (analysis/lsa.py: the hand-derived 1D dispersion relation, tests/test_lsa_closed_form.py),
+    the continuum s(k) (Q3 on 128 cells: the discrete wave number is k to ~1e-6). The mode is
+    the LSA's eigenvector in (phi_g, phi_l); the skeleton carries phi's part (phi - phi_b =
+    (1 - phi0) du/dx on the interval). Measured over [T/2, T] (after the start-up transient):
+    relative to s(k), n = 9: 7.98e-3 (128 cells), 2.24e-3 (256: second order, the nodal tie of
+    phi to the deformation); n = 20: -1.73e-3, -3.6e-4; time tolerance 1e-11 changes nothing.
+    Tolerance 1.6 %: twice the 128-cell error."""
+    import dolfinx
+    import ufl
+    from analysis import lsa
+    from engine import stepping
+    from engine.initial import interpolate_fields
+    from engine.problem import build
+    N = 128
+    sc = scene.load("cavity-2d", ["mesh.domain=[0.0, 1.0]", f"mesh.cells={N}", "initial.amplitude=0.0",
+                                  "solver.rtol=1e-10", "solver.atol=1e-10"])
+    p = sc.parameters
+    lin = lsa.Linearisation(p, sc.energy_terms)
+    k = 2 * np.pi * n
+    w, V = np.linalg.eig(lsa.Linearisation.operator(lin.matrices(), [k])[0])
+    i = int(np.argmax(w.real))
+    s_k, vec = float(w[i].real), V[:, i].real / np.abs(V[:, i].real).max()
+    eps = 1e-4
+    g0, f0 = p["S0"] * p["phi0"], p["phi0"] - abs(p["phi_star"])
+    dphi = eps * (vec[0] + vec[1])
+    pb = build(sc, MPI.COMM_SELF)
+    interpolate_fields(pb, {"phi_g": lambda x: g0 + eps * vec[0] * np.cos(k * x[0]),
+                            "u_s": lambda x: np.atleast_2d(dphi * np.sin(k * x[0]) / ((1 - p["phi0"]) * k)),
+                            "phi": lambda x: f0 + dphi * np.cos(k * x[0])})
+    pb.initialise()
+    T = 2.0 / abs(s_k)
+    x = pb.create_vector()
+    pb.get_state(x)
+    ts = stepping.make_ts(pb, x, 0.0, T / 1000)
+    X = ufl.SpatialCoordinate(pb.mesh)
+    phi_g = ufl.split(pb.u)[1]
+    dx = ufl.dx(metadata={"quadrature_degree": 12})
+    proj = [dolfinx.fem.form(2 * (phi_g - g0) * trig(k * X[0]) * dx) for trig in (ufl.cos, ufl.sin)]
+    amp = {}
+    for target in (T / 2, T):
+        while ts.getTime() < target * (1 - 1e-12):
+            ts.setTimeStep(min(ts.getTimeStep(), target - ts.getTime()))
+            ts.step()
+            assert ts.getConvergedReason() >= 0
+        pb.set_state(x)
+        amp[target] = np.hypot(*[dolfinx.fem.assemble_scalar(f) for f in proj]) / abs(vec[0] * eps)
+    ts.destroy()
+    rate = np.log(amp[T] / amp[T / 2]) / (T / 2)
+    print(f"k = {k:.4g}: growth rate {rate:.6g}, LSA s(k) = {s_k:.6g}, relative {rate / s_k - 1:.2e}")
+    assert abs(rate - s_k) < 0.016 * abs(s_k), (rate, s_k)
