@@ -169,6 +169,9 @@ class Problem:
         opts = PETSc.Options()
         if not opts.hasName(f"{prefix}mat_mumps_icntl_14"):   # working space, as in engine.stepping
             opts[f"{prefix}mat_mumps_icntl_14"] = 100
+            # marked as read: it is read at the first factorisation, and a start that needs
+            # none (a state already in equilibrium) would leave PETSc warning of an unused option
+            opts.getInt(f"{prefix}mat_mumps_icntl_14")
         snes.setFromOptions()
         self._keep.append((Rf, Jf, F, A))
         return snes, self.create_vector()
