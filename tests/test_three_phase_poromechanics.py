@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import run_scenes
-from engine import records, scene
+from conftest import run_cli, run_scenes, serial_only, summary
+from engine import fields, records, scene
 
 SMOOTH = ['initial.spectrum="modes"', "initial.modes=50"]
 EARLY = SMOOTH + ["time.t_end=0.004", "time.output_times=[0.001, 0.002, 0.004]"]
@@ -113,3 +113,61 @@ def test_single_mode_grows_at_lsa_rate(n):
     rate = np.log(amp[T] / amp[T / 2]) / (T / 2)
     print(f"k = {k:.4g}: growth rate {rate:.6g}, LSA s(k) = {s_k:.6g}, relative {rate / s_k - 1:.2e}")
     assert abs(rate - s_k) < 0.016 * abs(s_k), (rate, s_k)
+
+
+# --- the periodic box: the 2D code path on a tiny mesh, before any cavity opens ---------------
+BOX = ["cavity-2d", "--set", "mesh.cells=[8, 8]", "--set", "time.t_end=2e-4",
+       "--set", "time.output_times=[1e-4, 2e-4]", "--set", "solver.rtol=1e-5", "--set", "solver.atol=1e-5",
+       "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def box_runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("tppbox")
+    for ranks in (None, 2):
+        run_cli("run", *BOX, "--output", str(base / f"r{ranks or 1}"), ranks=ranks)
+    return base
+
+
+@serial_only
+def test_box_serial_equals_two_ranks_and_conserves(box_runs):
+    """cavity-2d on 8 x 8 Q3 cells of the periodic box to t = 2e-4 (the seeded modes growing and
+    decaying, the skeleton moving): 1 rank = 2 ranks (the periodic map, the pins and the
+    undrained start across a partition), gas and solid conserved, the free energy falls, the
+    fractions stay positive."""
+    s1, s2 = summary(box_runs / "r1"), summary(box_runs / "r2")
+    assert s1["status"] == s2["status"] == "completed", (s1["reason"], s2["reason"])
+    for s in (s1, s2):
+        for k in ("gas", "solid"):
+            assert abs(s["conserved"]["relative_drift"][k]) < 1e-10
+        E = np.array([e for _, e in s["free_energy"]])
+        assert E[-1] < E[0] and np.all(np.diff(E) <= 1e-4 * np.abs(E).max())
+        assert min(s["bounds_min"][k] for k in ("phi_g", "phi_l", "phi_s")) > 0.1
+    for name in ("phi_g", "phi_s", "X_0", "X_1"):
+        t1, x1, v1 = fields.read(box_runs / "r1", name)
+        t2, x2, v2 = fields.read(box_runs / "r2", name)
+        np.testing.assert_allclose(x1, x2, atol=1e-12)
+        change, diff = np.max(np.abs(v1[-1] - v1[0])), np.max(np.abs(v1 - v2))
+        print(f"{name}: 1 vs 2 ranks {diff:.1e} (change {change:.2e})")
+        assert diff < 1e-8 and change > 1e-6
+
+
+@serial_only
+def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
+    """kill -9 of a 2-rank box run after a checkpoint, restart on 1 rank: it ends where the
+    unbroken run does, to the time tolerance (the restart begins a new BDF history; measured
+    8.5e-5 in phi_g, whose change is 1.2e-2, at time tolerance 1e-5)."""
+    from conftest import kill_after_checkpoint
+    out = tmp_path / "killed"
+    args = BOX + ["--set", "checkpoint.every_steps=5"]
+    kill_after_checkpoint(args, out, min_step=10, ranks=2)
+    run_cli("run", *args, "--output", str(out), "--restart", str(out))
+    s = summary(out)
+    assert s["status"] == "completed" and len(s["segments"]) == 2
+    for name in ("phi_g", "X_0"):
+        t1, x1, v1 = fields.read(box_runs / "r1", name)
+        t2, x2, v2 = fields.read(out, name)
+        np.testing.assert_allclose(t1[-1], t2[-1])
+        diff = np.max(np.abs(v1[-1] - v2[-1]))
+        print(f"{name}: restarted vs unbroken {diff:.1e}")
+        assert diff < 3e-4
