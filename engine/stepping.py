@@ -4,7 +4,8 @@ Defaults (all overridable from the scene's [solver.petsc] table or the PETSc
 command line, e.g. -ts_bdf_order 3 -snes_monitor):
   TS bdf (order 2) with the basic adaptor; the algebraic fields (potentials,
   damage) are kept out of the error norm with atol = -inf, rtol = 0;
-  SNES newtonls with a backtracking line search and at most 10 iterations (a solve that needs
+  SNES newtonls with tolerances tied to the time tolerances (newton_tolerances), a
+  backtracking line search and at most 10 iterations (a solve that needs
   more is cut by TS instead: cavity scene 5.3 s against 7.1 s with 20); KSP preonly + LU: PETSc's own with RCM
   ordering on one rank in 1D (cavity scene, 1000 cells, t = 0.01: 8.3 s against 13.1 s with MUMPS,
   same steps), MUMPS on several ranks and in 2D/3D.
@@ -25,8 +26,7 @@ DEFAULT_OPTIONS = {
     "ts_max_reject": 25,           # consecutive rejections of one step (dt cut by 4^25 ~ 1e15) before failing
     "snes_type": "newtonls",
     "snes_linesearch_type": "bt",  # full steps (basic) are 13 % faster but lose the stiff start of fine meshes
-    "snes_rtol": 1e-9,
-    "snes_atol": 1e-10,
+    # snes_rtol, snes_atol: tied to the scene's time tolerances (newton_tolerances)
     "snes_stol": 1e-14,
     "snes_max_it": 10,             # converging solves take 2-4; a failed one costs at most 10
     "ksp_type": "preonly",
@@ -74,6 +74,17 @@ def _set_options(options: dict, prefix: str) -> None:
         _OURS.add(key)
 
 
+def newton_tolerances(rtol: float, atol: float) -> dict:
+    """SNES tolerances tied to the time-error tolerances (a step's nonlinear error only has to
+    stay well below the local error the adaptor accepts): snes_rtol = 1e-2 rtol, snes_atol =
+    1e-4 atol, never tighter than the fixed 1e-9 / 1e-10 they replace. Measured (cavity scene,
+    1000 cells, tol 1e-4, to t = 1): Newton iterations 1592 -> 1350, failed solves 34 -> 29, loop
+    5.9 -> 4.3 s, the metrics at t = 0.004 and 1 unchanged to 5 digits, L2(phi_s) against the
+    4000-cell reference 5.9e-3 / 8.7e-3 unchanged; 1e-4 / 1e-6 (1084 Newton) raised it to
+    8.9e-3 at t = 0.004; snes_stol 1e-6 instead saved 1 % (README, issue 13)."""
+    return {"snes_rtol": max(1e-9, 1e-2 * rtol), "snes_atol": max(1e-10, 1e-4 * atol)}
+
+
 def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     s = problem.scene.solver
     comm = problem.comm
@@ -82,6 +93,7 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         # 1D, one rank: PETSc's own banded-ordered LU beats MUMPS' set-up cost; in 2D RCM fills in
         # (100 x 100 quads, 2 fields: 3.6 s per factorisation against 0.25 s with MUMPS)
         options.update({"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "rcm"})
+    options.update(newton_tolerances(s["rtol"], s["atol"]))
     options["ts_adapt_dt_min"] = s["dt_min"]
     if s["dt_max"] > 0:
         options["ts_adapt_dt_max"] = s["dt_max"]

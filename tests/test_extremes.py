@@ -41,9 +41,10 @@ def test_case_keeps_the_contract(suite, case):
 
 #: which cases stop, measured (README table, docs/figures/extremes.csv): the two compaction
 #: limits of the model; where they stop (the bounded quantity that goes to zero and at which
-#: end) and when (t_final within 5 %: 0.958 and 0.963 in two runs of the Theta case, 0.611 twice
-#: for D = 20). Every other case completes.
-STOPS = {"compaction-Theta-1e-8": (0.96, "min phi_s", "x = 0.000000"),
+#: end) and when (t_final within 5 %: 1.2814 in two runs of the Theta case since the Newton
+#: tolerances follow the time tolerance (0.958, 0.963 before: a looser Newton goes further
+#: toward phi_s = 0), 0.611 twice for D = 20). Every other case completes.
+STOPS = {"compaction-Theta-1e-8": (1.281, "min phi_s", "x = 0.000000"),
          "compaction-D-20": (0.611, "min phi_l", "x = 1.000000")}
 
 
