@@ -59,26 +59,18 @@ def test_interval_equals_the_1d_cavity_model(interval_runs):
     assert np.all(np.diff(E) <= 1e-4 * np.abs(E).max())
 
 
-@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a dense 2 x 2 eigenproblem and a 1D run")
-@pytest.mark.parametrize("n", [9, 20], ids=["unstable-n9", "stable-n20"])
-def test_single_mode_grows_at_lsa_rate(n):
-    """A small Fourier mode on the interval grows at the rate of the linear stability analysis
-    (analysis/lsa.py: the hand-derived 1D dispersion relation, tests/test_lsa_closed_form.py),
-    the continuum s(k) (Q3 on 128 cells: the discrete wave number is k to ~1e-6). The mode is
-    the LSA's eigenvector in (phi_g, phi_l); the skeleton carries phi's part (phi - phi_b =
-    (1 - phi0) du/dx on the interval). Measured over [T/2, T] (after the start-up transient):
-    relative to s(k), n = 9: 7.98e-3 (128 cells), 2.24e-3 (256: second order, the nodal tie of
-    phi to the deformation); n = 20: -1.73e-3, -3.6e-4; time tolerance 1e-11 changes nothing.
-    Tolerance 1.6 %: twice the 128-cell error."""
+def mode_growth(sets, n, axis=0):
+    """(measured growth rate, LSA s(k)) of a small Fourier mode of wave number 2 pi n along
+    `axis` of cavity-2d with `sets` (a unit length along that axis): the LSA's eigenvector in
+    (phi_g, phi_l), the skeleton carrying phi's part (phi - phi_b = (1 - phi0) du_axis/dx_axis),
+    the rate over [T/2, T] after the start-up transient, T = 2/|s|."""
     import dolfinx
     import ufl
     from analysis import lsa
     from engine import stepping
     from engine.initial import interpolate_fields
     from engine.problem import build
-    N = 128
-    sc = scene.load("cavity-2d", ["mesh.domain=[0.0, 1.0]", f"mesh.cells={N}", "initial.amplitude=0.0",
-                                  "solver.rtol=1e-10", "solver.atol=1e-10"])
+    sc = scene.load("cavity-2d", sets + ["initial.amplitude=0.0", "solver.rtol=1e-10", "solver.atol=1e-10"])
     p = sc.parameters
     lin = lsa.Linearisation(p, sc.energy_terms)
     k = 2 * np.pi * n
@@ -89,9 +81,14 @@ def test_single_mode_grows_at_lsa_rate(n):
     g0, f0 = p["S0"] * p["phi0"], p["phi0"] - abs(p["phi_star"])
     dphi = eps * (vec[0] + vec[1])
     pb = build(sc, MPI.COMM_SELF)
-    interpolate_fields(pb, {"phi_g": lambda x: g0 + eps * vec[0] * np.cos(k * x[0]),
-                            "u_s": lambda x: np.atleast_2d(dphi * np.sin(k * x[0]) / ((1 - p["phi0"]) * k)),
-                            "phi": lambda x: f0 + dphi * np.cos(k * x[0])})
+    dim = pb.mesh.geometry.dim
+
+    def displacement(x):
+        u = np.zeros((dim, x.shape[1]))
+        u[axis] = dphi * np.sin(k * x[axis]) / ((1 - p["phi0"]) * k)
+        return u
+    interpolate_fields(pb, {"phi_g": lambda x: g0 + eps * vec[0] * np.cos(k * x[axis]), "u_s": displacement,
+                            "phi": lambda x: f0 + dphi * np.cos(k * x[axis])})
     pb.initialise()
     T = 2.0 / abs(s_k)
     x = pb.create_vector()
@@ -100,7 +97,8 @@ def test_single_mode_grows_at_lsa_rate(n):
     X = ufl.SpatialCoordinate(pb.mesh)
     phi_g = ufl.split(pb.u)[1]
     dx = ufl.dx(metadata={"quadrature_degree": 12})
-    proj = [dolfinx.fem.form(2 * (phi_g - g0) * trig(k * X[0]) * dx) for trig in (ufl.cos, ufl.sin)]
+    size = dolfinx.fem.assemble_scalar(dolfinx.fem.form(1.0 * dx(domain=pb.mesh)))
+    proj = [dolfinx.fem.form(2 * (phi_g - g0) * trig(k * X[axis]) / size * dx) for trig in (ufl.cos, ufl.sin)]
     amp = {}
     for target in (T / 2, T):
         while ts.getTime() < target * (1 - 1e-12):
@@ -110,9 +108,37 @@ def test_single_mode_grows_at_lsa_rate(n):
         pb.set_state(x)
         amp[target] = np.hypot(*[dolfinx.fem.assemble_scalar(f) for f in proj]) / abs(vec[0] * eps)
     ts.destroy()
-    rate = np.log(amp[T] / amp[T / 2]) / (T / 2)
-    print(f"k = {k:.4g}: growth rate {rate:.6g}, LSA s(k) = {s_k:.6g}, relative {rate / s_k - 1:.2e}")
+    return np.log(amp[T] / amp[T / 2]) / (T / 2), s_k
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a dense 2 x 2 eigenproblem and a 1D run")
+@pytest.mark.parametrize("n", [9, 20], ids=["unstable-n9", "stable-n20"])
+def test_single_mode_grows_at_lsa_rate(n):
+    """A small Fourier mode on the interval grows at the rate of the linear stability analysis
+    (analysis/lsa.py: the hand-derived 1D dispersion relation, tests/test_lsa_closed_form.py),
+    the continuum s(k) (Q3 on 128 cells). Measured, relative to s(k): n = 9: 7.98e-3 (128
+    cells), 2.24e-3 (256: second order, the nodal tie of phi to the deformation); n = 20:
+    -1.73e-3, -3.6e-4; time tolerance 1e-11 changes nothing. Tolerance 1.6 %: twice the
+    128-cell error."""
+    rate, s_k = mode_growth(["mesh.domain=[0.0, 1.0]", "mesh.cells=128"], n)
+    print(f"n = {n}: growth rate {rate:.6g}, LSA s(k) = {s_k:.6g}, relative {rate / s_k - 1:.2e}")
     assert abs(rate - s_k) < 0.016 * abs(s_k), (rate, s_k)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a dense 2 x 2 eigenproblem")
+def test_mode_growth_in_2d_and_its_direction():
+    """In 2D, on strips one cell wide (128 Q3 cells along the mode): a mode along x grows at the
+    interval's rate, i.e. the 1D dispersion relation (measured 4372.27 against 4372.23; LSA
+    4337.6). The base state is compressed along x only, so a mode along y is uniaxial along y
+    with a lateral stretch (1 - phi0)/(1 - phi0 + |phi_star|) instead of 1: not the 1D problem.
+    Measured: it grows 17.5 % slower (3577 against 4337.6, n = 9; the stable n = 20 decays 1.2 %
+    faster)."""
+    h = 1 / 128
+    rate_x, s_k = mode_growth([f"mesh.domain=[[0.0, 1.0], [0.0, {h}]]", "mesh.cells=[128, 1]"], 9, axis=0)
+    rate_y, _ = mode_growth([f"mesh.domain=[[0.0, {h}], [0.0, 1.0]]", "mesh.cells=[1, 128]"], 9, axis=1)
+    print(f"along x {rate_x:.6g}, along y {rate_y:.6g}, LSA {s_k:.6g}")
+    assert abs(rate_x - s_k) < 0.016 * s_k
+    assert 0.1 < 1 - rate_y / rate_x < 0.25
 
 
 # --- the periodic box: the 2D code path on a tiny mesh, before any cavity opens ---------------
