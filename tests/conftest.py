@@ -48,6 +48,22 @@ def run_scenes(tmp_path_factory, label: str, scenes: dict) -> str:
     return base
 
 
+def cli_runs_1_and_2_ranks(tmp_path_factory, label: str, args: list) -> Path:
+    """The CLI run `run *args` on 1 rank into <base>/r1 and on 2 ranks into <base>/r2; returns base."""
+    base = tmp_path_factory.mktemp(label)
+    for ranks in (None, 2):
+        run_cli("run", *args, "--output", str(base / f"r{ranks or 1}"), ranks=ranks)
+    return base
+
+
+def step_to(ts, target: float) -> None:
+    """Advance a PETSc TS exactly to `target` (the last step shortened), every step converged."""
+    while ts.getTime() < target * (1 - 1e-12):
+        ts.setTimeStep(min(ts.getTimeStep(), target - ts.getTime()))
+        ts.step()
+        assert ts.getConvergedReason() >= 0
+
+
 def summary(outdir) -> dict:
     from engine import records
     return records.read_summary(outdir)

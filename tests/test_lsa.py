@@ -17,7 +17,7 @@ import pytest
 from mpi4py import MPI
 
 from analysis import lsa
-from conftest import jacobian_eigenvalues
+from conftest import jacobian_eigenvalues, step_to
 from engine import scene, stepping
 from engine.initial import interpolate_fields
 from engine.problem import build
@@ -80,10 +80,7 @@ def test_pde_single_mode_grows_at_lsa_rate(n):
     xs = V0.tabulate_dof_coordinates()[:, 0]
     amp = {}
     for target in (T / 2, T):
-        while ts.getTime() < target * (1 - 1e-12):
-            ts.setTimeStep(min(ts.getTimeStep(), target - ts.getTime()))
-            ts.step()
-            assert ts.getConvergedReason() >= 0
+        step_to(ts, target)
         pb.set_state(x)
         amp[target] = 2 * np.mean((pb.u.x.array[dofs] - g0) * np.cos(k * xs)) / (vec[0] * eps)
     rate = np.log(amp[T] / amp[T / 2]) / (T / 2)

@@ -11,7 +11,7 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from conftest import run_cli, run_scenes, serial_only, summary
+from conftest import cli_runs_1_and_2_ranks, run_cli, run_scenes, serial_only, summary
 from engine import fields, records, scene
 from forms import energy, eulerian
 from forms.uniaxial import effective_stress, uniaxial_state
@@ -244,10 +244,7 @@ INLET = ["inlet-2d", "--set", "mesh.cells=[8, 8]", "--set", "mesh.degree=1", "--
 
 @pytest.fixture(scope="module")
 def inlet_runs(tmp_path_factory):
-    base = tmp_path_factory.mktemp("inlet")
-    for ranks in (None, 2):
-        run_cli("run", *INLET, "--output", str(base / f"r{ranks or 1}"), ranks=ranks)
-    return base
+    return cli_runs_1_and_2_ranks(tmp_path_factory, "inlet", INLET)
 
 
 @serial_only

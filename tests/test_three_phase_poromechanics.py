@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import run_cli, run_scenes, serial_only, summary
+from conftest import cli_runs_1_and_2_ranks, run_cli, run_scenes, serial_only, step_to, summary
 from engine import fields, records, scene
 
 SMOOTH = ['initial.spectrum="modes"', "initial.modes=50"]
@@ -101,10 +101,7 @@ def mode_growth(sets, n, axis=0):
     proj = [dolfinx.fem.form(2 * (phi_g - g0) * trig(k * X[axis]) / size * dx) for trig in (ufl.cos, ufl.sin)]
     amp = {}
     for target in (T / 2, T):
-        while ts.getTime() < target * (1 - 1e-12):
-            ts.setTimeStep(min(ts.getTimeStep(), target - ts.getTime()))
-            ts.step()
-            assert ts.getConvergedReason() >= 0
+        step_to(ts, target)
         pb.set_state(x)
         amp[target] = np.hypot(*[dolfinx.fem.assemble_scalar(f) for f in proj]) / abs(vec[0] * eps)
     ts.destroy()
@@ -149,10 +146,7 @@ BOX = ["cavity-2d", "--set", "mesh.cells=[8, 8]", "--set", "time.t_end=2e-4",
 
 @pytest.fixture(scope="module")
 def box_runs(tmp_path_factory):
-    base = tmp_path_factory.mktemp("tppbox")
-    for ranks in (None, 2):
-        run_cli("run", *BOX, "--output", str(base / f"r{ranks or 1}"), ranks=ranks)
-    return base
+    return cli_runs_1_and_2_ranks(tmp_path_factory, "tppbox", BOX)
 
 
 @serial_only
