@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mpi4py import MPI
 
@@ -54,6 +55,38 @@ def cli_runs_1_and_2_ranks(tmp_path_factory, label: str, args: list) -> Path:
     for ranks in (None, 2):
         run_cli("run", *args, "--output", str(base / f"r{ranks or 1}"), ranks=ranks)
     return base
+
+
+def ranks_agree(base: Path, names, tol: float, min_change: float) -> None:
+    """Fields of <base>/r1 and <base>/r2 (cli_runs_1_and_2_ranks) equal to `tol` at every output,
+    on the same nodes, each field having changed by more than `min_change` (not a trivial run)."""
+    from engine import fields
+    for name in names:
+        t1, x1, v1 = fields.read(base / "r1", name)
+        t2, x2, v2 = fields.read(base / "r2", name)
+        np.testing.assert_allclose(x1, x2, atol=1e-12)
+        change, diff = np.max(np.abs(v1[-1] - v1[0])), np.max(np.abs(v1 - v2))
+        print(f"{name}: 1 vs 2 ranks {diff:.1e} (change {change:.2e})")
+        assert diff < tol and change > min_change
+
+
+def kill9_restart_on_one_rank(args: list, out: Path, unbroken: Path, names, tol: float) -> None:
+    """kill -9 of a 2-rank `run *args` after a checkpoint of step >= 10 (checkpoints every 5
+    steps), restart on 1 rank: two segments, completed, the final fields within `tol` of the
+    unbroken run's."""
+    from engine import fields
+    args = list(args) + ["--set", "checkpoint.every_steps=5"]
+    kill_after_checkpoint(args, out, min_step=10, ranks=2)
+    run_cli("run", *args, "--output", str(out), "--restart", str(out))
+    s = summary(out)
+    assert s["status"] == "completed" and len(s["segments"]) == 2
+    for name in names:
+        t1, _, v1 = fields.read(unbroken, name)
+        t2, _, v2 = fields.read(out, name)
+        np.testing.assert_allclose(t1[-1], t2[-1])
+        diff = np.max(np.abs(v1[-1] - v2[-1]))
+        print(f"{name}: restarted vs unbroken {diff:.1e}")
+        assert diff < tol
 
 
 def step_to(ts, target: float) -> None:

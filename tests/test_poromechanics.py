@@ -11,7 +11,8 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from conftest import cli_runs_1_and_2_ranks, run_cli, run_scenes, serial_only, summary
+from conftest import (cli_runs_1_and_2_ranks, kill9_restart_on_one_rank, ranks_agree, run_scenes,
+                      serial_only, summary)
 from engine import fields, records, scene
 from forms import energy, eulerian
 from forms.uniaxial import effective_stress, uniaxial_state
@@ -252,13 +253,7 @@ def test_inlet_serial_equals_two_ranks_and_conserves(inlet_runs):
     s1, s2 = summary(inlet_runs / "r1"), summary(inlet_runs / "r2")
     assert s1["status"] == s2["status"] == "completed"
     assert abs(s1["conserved"]["relative_drift"]["solid"]) < 1e-9
-    for name in ("phi_s", "d", "X_0", "X_1"):
-        t1, x1, v1 = fields.read(inlet_runs / "r1", name)
-        t2, x2, v2 = fields.read(inlet_runs / "r2", name)
-        np.testing.assert_allclose(x1, x2, atol=1e-12)
-        change, diff = np.max(np.abs(v1[-1] - v1[0])), np.max(np.abs(v1 - v2))
-        print(f"{name}: 1 vs 2 ranks {diff:.1e} (change {change:.2e})")
-        assert diff < 1e-8 and change > 1e-3
+    ranks_agree(inlet_runs, ("phi_s", "d", "X_0", "X_1"), 1e-8, 1e-3)
     t, x, phi_s = fields.read(inlet_runs / "r1", "phi_s")
     inlet = np.argmin(np.hypot(x[:, 0], x[:, 1] - 0.5))
     assert phi_s[-1][inlet] < 0.35 < phi_s[0][inlet]    # the packing opens at the inlet
@@ -269,21 +264,7 @@ def test_inlet_kill9_restart_on_one_rank(inlet_runs, tmp_path):
     """kill -9 of a 2-rank inlet-2d run after a checkpoint, restart on 1 rank: the vector field
     u_s and the Q2/Q1 fields come back from the checkpoint and the run ends where the unbroken
     one does (to the time tolerance: the restart begins a new BDF history)."""
-    from conftest import kill_after_checkpoint
-    out = tmp_path / "killed"
-    args = INLET + ["--set", "checkpoint.every_steps=5"]
-    kill_after_checkpoint(args, out, min_step=10, ranks=2)
-    run_cli("run", *args, "--output", str(out), "--restart", str(out))
-    s = summary(out)
-    assert s["status"] == "completed"
-    assert len(s["segments"]) == 2
-    for name in ("phi_s", "X_0"):
-        t1, x1, v1 = fields.read(inlet_runs / "r1", name)
-        t2, x2, v2 = fields.read(out, name)
-        np.testing.assert_allclose(t1[-1], t2[-1])
-        diff = np.max(np.abs(v1[-1] - v2[-1]))
-        print(f"{name}: restarted vs unbroken {diff:.1e}")
-        assert diff < 1e-3
+    kill9_restart_on_one_rank(INLET, tmp_path / "killed", inlet_runs / "r1", ("phi_s", "X_0"), 1e-3)
 
 
 def test_column_3d_equals_1d(tmp_path_factory):

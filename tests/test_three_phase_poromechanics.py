@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import cli_runs_1_and_2_ranks, run_cli, run_scenes, serial_only, step_to, summary
-from engine import fields, records, scene
+from conftest import (cli_runs_1_and_2_ranks, kill9_restart_on_one_rank, ranks_agree, run_scenes, serial_only,
+                      step_to, summary)
+from engine import records, scene
 
 SMOOTH = ['initial.spectrum="modes"', "initial.modes=50"]
 EARLY = SMOOTH + ["time.t_end=0.004", "time.output_times=[0.001, 0.002, 0.004]"]
@@ -163,13 +164,7 @@ def test_box_serial_equals_two_ranks_and_conserves(box_runs):
         E = np.array([e for _, e in s["free_energy"]])
         assert E[-1] < E[0] and np.all(np.diff(E) <= 1e-4 * np.abs(E).max())
         assert min(s["bounds_min"][k] for k in ("phi_g", "phi_l", "phi_s")) > 0.1
-    for name in ("phi_g", "phi_s", "X_0", "X_1"):
-        t1, x1, v1 = fields.read(box_runs / "r1", name)
-        t2, x2, v2 = fields.read(box_runs / "r2", name)
-        np.testing.assert_allclose(x1, x2, atol=1e-12)
-        change, diff = np.max(np.abs(v1[-1] - v1[0])), np.max(np.abs(v1 - v2))
-        print(f"{name}: 1 vs 2 ranks {diff:.1e} (change {change:.2e})")
-        assert diff < 1e-8 and change > 1e-6
+    ranks_agree(box_runs, ("phi_g", "phi_s", "X_0", "X_1"), 1e-8, 1e-6)
 
 
 @serial_only
@@ -177,17 +172,4 @@ def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
     """kill -9 of a 2-rank box run after a checkpoint, restart on 1 rank: it ends where the
     unbroken run does, to the time tolerance (the restart begins a new BDF history; measured
     8.5e-5 in phi_g, whose change is 1.2e-2, at time tolerance 1e-5)."""
-    from conftest import kill_after_checkpoint
-    out = tmp_path / "killed"
-    args = BOX + ["--set", "checkpoint.every_steps=5"]
-    kill_after_checkpoint(args, out, min_step=10, ranks=2)
-    run_cli("run", *args, "--output", str(out), "--restart", str(out))
-    s = summary(out)
-    assert s["status"] == "completed" and len(s["segments"]) == 2
-    for name in ("phi_g", "X_0"):
-        t1, x1, v1 = fields.read(box_runs / "r1", name)
-        t2, x2, v2 = fields.read(out, name)
-        np.testing.assert_allclose(t1[-1], t2[-1])
-        diff = np.max(np.abs(v1[-1] - v2[-1]))
-        print(f"{name}: restarted vs unbroken {diff:.1e}")
-        assert diff < 3e-4
+    kill9_restart_on_one_rank(BOX, tmp_path / "killed", box_runs / "r1", ("phi_g", "X_0"), 3e-4)
