@@ -87,12 +87,17 @@ def flux_potentials(phi_g, phi_l, grad_nu_g, grad_nu_l):
     return (1 - phi_g) * grad_nu_g - phi_l * grad_nu_l, -phi_g * grad_nu_g + (1 - phi_l) * grad_nu_l
 
 
+def darcy_fluxes(phi_g, phi_l, dmu_g, dmu_l, p):
+    """The fluxes relative to the solid (Eq. Darcy-like): w_g = -Mr phi_g grad mu_g,
+    w_l = -phi_l grad mu_l; without gas (phi_g the number 0) w_g = 0 and Mr need not exist."""
+    w_g = 0 if isinstance(phi_g, (int, float)) and phi_g == 0 else -p["Mr"] * phi_g * dmu_g
+    return w_g, -phi_l * dmu_l
+
+
 def relative_fluxes(phi_g, phi, dmu_g, dmu_l, p):
     """Fluxes relative to the mixture of gas and of pore fluid (Eqs. Gas evolution, Porosity
-    evolution) with w_g = -Mr phi_g grad mu_g, w_l = -phi_l grad mu_l (Eq. Darcy-like):
-    J_g = (1 - phi_g) w_g - phi_g w_l and J_phi = (1 - phi)(w_g + w_l)."""
-    w_g = -p["Mr"] * phi_g * dmu_g
-    w_l = -(phi - phi_g) * dmu_l
+    evolution) from the Darcy fluxes: J_g = (1 - phi_g) w_g - phi_g w_l, J_phi = (1 - phi)(w_g + w_l)."""
+    w_g, w_l = darcy_fluxes(phi_g, phi - phi_g, dmu_g, dmu_l, p)
     return (1 - phi_g) * w_g - phi_g * w_l, (1 - phi) * (w_g + w_l)
 
 

@@ -9,7 +9,8 @@ import ufl
 
 from analysis.snapshot import extrema
 from forms import energy
-from forms.gradient_flow import discrete_energy, dxg, exchange_potentials, flux_potentials, lumped, weak_derivative
+from forms.gradient_flow import (darcy_fluxes, discrete_energy, dxg, exchange_potentials, flux_potentials, lumped,
+                                 weak_derivative)
 from forms.models.base import Forms, Model
 from forms.uniaxial import effective_stress, uniaxial_state
 
@@ -27,7 +28,7 @@ def build(u, u_t, v, p, terms):
     s = uniaxial_state(0, Pl, 0, Gl, D, Gd, p, solid=True)
     f = energy.psi(s, p, terms) / s.J
     _, dmu_l = flux_potentials(0, phi, 0, grad(nu_l))
-    w_l = -phi * dmu_l
+    _, w_l = darcy_fluxes(0, phi, 0, dmu_l, p)
     Q0 = p["Q0"]
     e_x = ufl.as_vector([1.0])
     residual = u_t[0] * r * lumped(r) - inner((Q0 * phi - Q0) * e_x + (1 - phi) * w_l, grad(r)) * dxg(r) \

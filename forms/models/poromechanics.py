@@ -49,7 +49,7 @@ import ufl
 
 from engine.mesh import TAGS
 from forms import energy, eulerian
-from forms.gradient_flow import exchange_potentials, lumped, weak_derivative
+from forms.gradient_flow import darcy_fluxes, exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
 
 grad, inner, div = ufl.grad, ufl.inner, ufl.div
@@ -71,7 +71,7 @@ def build(u, u_t, v, p, terms, ds, boundary):
     dG = grad(eulerian.virtual_du(G, zeta))
     v_s = eulerian.solid_velocity(G, u_t[0])
     drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
-    w_l = -drained * phi * grad(mu_l)
+    w_l = drained * darcy_fluxes(0, phi, 0, grad(mu_l), p)[1]
     e_x = ufl.unit_vector(0, ufl.shape(us)[0])
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,), dxn) \

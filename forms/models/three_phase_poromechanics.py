@@ -43,7 +43,7 @@ import ufl
 
 from analysis.snapshot import extrema, regions
 from forms import energy, eulerian
-from forms.gradient_flow import exchange_potentials, lumped, weak_derivative
+from forms.gradient_flow import darcy_fluxes, exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
 
 grad, inner, div = ufl.grad, ufl.inner, ufl.div
@@ -72,8 +72,7 @@ def build(u, u_t, v, p, terms):
     v_s = eulerian.solid_velocity(G, u_t[0])
     phi_l = phi - phi_g
     drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
-    w_g = -drained * p["Mr"] * phi_g * grad(nu_g - nu_l + mu_l)
-    w_l = -drained * phi_l * grad(mu_l)
+    w_g, w_l = (drained * w for w in darcy_fluxes(phi_g, phi_l, grad(nu_g - nu_l + mu_l), grad(mu_l), p))
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (sg, sl), dxn) \
         + (phi_g * inner(zeta, grad(nu_g - nu_l)) + nu_l * inner(ufl.diff(g, G), dG)
