@@ -69,8 +69,11 @@ class RunState:
         c = stepping.counts(self.ts)
         out = {k: self.base.get(k, 0) + v for k, v in c.items()}
         out["steps"] = c["steps"]          # the TS step counter continues from the checkpoint
+        done = self.problem.assemblies
         for k in ("residual", "jacobian"):
-            out[f"{k}_assemblies"] = self.problem.assemblies[k] + self.base.get(f"{k}_assemblies", 0)
+            out[f"{k}_assemblies"] = done[k] + self.base.get(f"{k}_assemblies", 0)
+        # a factorisation per Jacobian, unless solver.jacobian = "reuse" keeps them (FactorReuse)
+        out["factorisations"] = done.get("factorisations", done["jacobian"]) + self.base.get("factorisations", 0)
         return out
 
 

@@ -107,7 +107,16 @@ class Outputs:
             t_out = self.times.pop(0)
             if t_out < state.t:
                 self._interpolate(state, max(t_out, state.t_prev))
-                problem.solve_algebraic()
+                try:
+                    problem.solve_algebraic()
+                except RuntimeError as e:
+                    # an output must not end the run: the interpolant's own algebraic fields are
+                    # written instead, and the time is listed (summary "outputs_interpolated")
+                    self._interpolate(state, max(t_out, state.t_prev))
+                    state.extra.setdefault("outputs_interpolated", []).append(t_out)
+                    if state.comm.rank == 0:
+                        print(f"warning: at the output t = {t_out:.6e}: {e}; the algebraic fields written "
+                              "there are TS's interpolant's", flush=True)
             self.record(state, t_out)
             problem.set_state(state.x)
             if self.summary:
@@ -228,6 +237,8 @@ class Summary:
             "last_checkpoint": ex.get("last_checkpoint"),
             "bounds_min": ex.get("bounds_min", {}),   # minimum over the nodes and the accepted steps
             "bound_rejections": ex.get("bound_rejections", 0),   # steps retried because they left the bounds
+            # output times whose algebraic fields could not be re-solved (Outputs.accepted)
+            "outputs_interpolated": ex.get("outputs_interpolated", []),
             # peak resident memory of this segment: the largest rank's and all ranks' together
             "peak_memory_mib": {"max_rank": state.comm.allreduce(rss, op=MPI.MAX),
                                 "total": state.comm.allreduce(rss, op=MPI.SUM)},

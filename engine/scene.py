@@ -91,7 +91,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
                "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
-               "linear": (str, "direct", None), "project_bounds": (bool, True, None),
+               "linear": (str, "direct", None), "jacobian": (str, "fresh", None),
+               "refresh_its": (int, 8, _gt(0)), "project_bounds": (bool, True, None),
                "petsc": (dict, {}, None)},
     "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),
                    "keep": (int, 2, _gt(0))},
@@ -100,7 +101,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
 _CHOICES = {("initial", "spectrum"): ("white", "modes", "mode", "pfhub1"),
             ("mesh", "cell_type"): ("auto", "interval", "triangle", "quadrilateral", "tetrahedron", "hexahedron"), ("time", "spacing"): ("log", "linear"),
             ("solver", "ts_type"): ("bdf", "beuler", "cn", "arkimex", "rosw"),
-            ("solver", "linear"): ("direct", "fieldsplit")}
+            ("solver", "linear"): ("direct", "fieldsplit"), ("solver", "jacobian"): ("fresh", "reuse-lu", "modified-newton")}
 
 
 @dataclass

@@ -9,6 +9,8 @@ command line, e.g. -ts_bdf_order 3 -snes_monitor):
   more is cut by TS instead: cavity scene 5.3 s against 7.1 s with 20); KSP preonly + LU: PETSc's own with RCM
   ordering on one rank in 1D (cavity scene, 1000 cells, t = 0.01: 8.3 s against 13.1 s with MUMPS,
   same steps), MUMPS on several ranks and in 2D/3D.
+solver.jacobian = "modified-newton" or "reuse-lu" keeps the LU factorisation across
+iterations and steps while Newton (or GMRES) converges well (FactorReuse).
 A step whose Newton solve fails (or meets a NaN) is rejected and retried with
 a smaller step; it is never accepted.
 """
@@ -108,6 +110,7 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
                 options[f"fieldsplit_{name}_pc_factor_mat_solver_type"] = "petsc" if one else "mumps"
                 if not one:
                     options[f"fieldsplit_{name}_mat_mumps_icntl_14"] = 100
+    options.update(REUSE_OPTIONS.get(s["jacobian"], {}))
     options.update(s["petsc"])
     db = PETSc.Options()
     chosen = db.getString(PREFIX + "pc_type") if db.hasName(PREFIX + "pc_type") and \
@@ -156,6 +159,8 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     ts.setTolerances(rtol=rtol, atol=atol)
     ts.setFromOptions()
     set_fieldsplits(problem, ts.getSNES().getKSP().getPC())
+    if s["jacobian"] != "fresh":
+        FactorReuse(problem, ts, A, s["jacobian"], max_its=s["refresh_its"])
     checks = []
     if problem.model.bounds and s["project_bounds"]:
         checks.append(projected_step(problem))
@@ -165,6 +170,73 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         ts.getSNES().setLineSearchPreCheck(lambda x, y: [c(x, y) for c in checks] and None)
     ts.setSolution(x)
     return ts
+
+
+#: solver.jacobian = "reuse-lu": GMRES on the current Jacobian, preconditioned by an LU
+#: factorisation kept across Newton iterations and steps while it works (FactorReuse)
+REUSE_OPTIONS = {
+    "reuse-lu": {
+        "ksp_type": "gmres",
+        "ksp_rtol": 1e-8,
+        "ksp_atol": 1e-14,
+        "ksp_max_it": 100,
+        "ksp_gmres_restart": 100,
+        "snes_max_linear_solve_fail": 1000,   # a GMRES solve that stops at ksp_max_it still gives
+        # a direction (the line search judges it); the factorisation is refreshed for the next one
+    },
+    "modified-newton": {"snes_max_it": 20},
+}
+
+
+class FactorReuse:
+    """Keeps an LU factorisation across Newton iterations and steps while it works, and
+    refreshes it for the next iteration when it stops working, and after a failed Newton
+    solve (TS then retries a shorter step, with a fresh factorisation).
+
+    mode "reuse-lu": the Jacobian is assembled every iteration and solved by GMRES
+    preconditioned by the kept LU (the copy P of the Jacobian at a refresh; PETSc refactorises
+    only when P has changed); refreshed when GMRES needed more than `max_its` iterations or failed.
+    mode "modified-newton": the Jacobian itself is kept (not even assembled) and its LU applied
+    (modified Newton, as ode15s does); refreshed when the residual norm contracted by less
+    than `rate` in one iteration."""
+
+    def __init__(self, problem, ts, A, mode: str, max_its: int = 8, rate: float = 0.5):
+        self.problem, self.ts, self.mode = problem, ts, mode
+        self.max_its, self.rate = max_its, rate
+        self.failures = ts.getSNESFailures()
+        self.fnorm = None
+        problem.assemblies.setdefault("factorisations", 0)
+        self.want = True                       # the first Jacobian is factorised
+        P = problem.create_matrix() if mode == "reuse-lu" else A
+        ts.setIJacobian(self.ijacobian, A, P)
+        ts.getSNES().setMonitor(self._monitor)
+        problem._keep.append(self)
+
+    def ijacobian(self, ts, t, x, xdot, a, A, P):
+        if self.mode == "reuse-lu":
+            self.problem.ijacobian(ts, t, x, xdot, a, A, A)
+            if self.want:
+                A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        elif self.want:
+            self.problem.ijacobian(ts, t, x, xdot, a, A, A)
+        if self.want:
+            self.problem.assemblies["factorisations"] += 1
+            self.want = False
+        return True
+
+    def _monitor(self, snes, its, fnorm) -> None:
+        last, self.fnorm = self.fnorm, fnorm
+        if its == 0:                                   # a new Newton solve
+            if self.ts.getSNESFailures() > self.failures:
+                self.failures = self.ts.getSNESFailures()
+                self.want = True
+            return
+        if self.mode == "reuse-lu":
+            ksp = snes.getKSP()
+            if ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > self.max_its:
+                self.want = True
+        elif fnorm > self.rate * last:
+            self.want = True
 
 
 def projected_step(problem):

@@ -205,3 +205,38 @@ def test_collective_write_that_strands_other_ranks_aborts():
     assert p.returncode != 0 and time.time() - t0 < 30
     assert "on_abort: writing checkpoint: disk full: No space left on device: /x/state.bp/data.0" in p.stdout
     assert [ln for ln in p.stderr.splitlines() if ln.startswith("error: writing checkpoint: disk full")]
+
+
+def test_output_whose_algebraic_solve_fails_keeps_the_run(tmp_path, monkeypatch):
+    """An interpolated output whose algebraic re-solve fails (seen: MUMPS out of working space
+    in cavity-2d) writes TS's interpolant there, names the time in the summary, and the run goes
+    on to its end with the same steps as an unbroken run."""
+    from mpi4py import MPI
+
+    from engine.problem import Problem
+    from engine.scene import load
+    from solver.run import run
+    sets = ["time.t_end=0.01", "time.output_times=[0.003, 0.01]", "mesh.cells=200"]
+    assert run(load("gas-liquid", sets), str(tmp_path / "ok"), quiet=True, comm=MPI.COMM_SELF) == 0
+    calls = {"n": 0}
+    original = Problem.solve_algebraic
+
+    def failing(self):
+        calls["n"] += 1
+        if calls["n"] == 1:                 # the fresh start's consistent initial state
+            return original(self)
+        raise RuntimeError("could not solve the algebraic equations (SNES reason -3)")
+    monkeypatch.setattr(Problem, "solve_algebraic", failing)
+    assert run(load("gas-liquid", sets), str(tmp_path / "broken"), quiet=True, comm=MPI.COMM_SELF) == 0
+    ok, broken = summary(tmp_path / "ok"), summary(tmp_path / "broken")
+    assert calls["n"] == 2 and broken["status"] == "completed"
+    assert broken["outputs_interpolated"] == [0.003] and ok["outputs_interpolated"] == []
+    assert (broken["steps"], broken["t_final"]) == (ok["steps"], ok["t_final"])
+    with h5py.File(tmp_path / "broken" / "fields.h5") as f:
+        for name in f["Function"]:
+            for key in f[f"Function/{name}"]:
+                assert np.all(np.isfinite(f[f"Function/{name}/{key}"][...]))
+    # the evolving field at the output is the interpolant's in both runs
+    m_ok = {round(m["t"], 9): m for m in ok["metrics"]}
+    m_b = {round(m["t"], 9): m for m in broken["metrics"]}
+    assert m_b[0.003]["phi_g_max"] == pytest.approx(m_ok[0.003]["phi_g_max"], rel=1e-12)

@@ -1,0 +1,115 @@
+"""Keeping the LU factorisation across Newton iterations (solver.jacobian, engine.stepping.FactorReuse)
+against the plain Newton method with a fresh Jacobian and LU per iteration, on the cavity scene
+through the cavities' opening (t = 4e-3), where the damage switches on and Newton works hardest.
+
+reuse-lu solves the same Newton systems (GMRES to 1e-8 on the current Jacobian), so its steps
+and results must be the fresh method's; modified Newton (the Jacobian kept as well) takes other
+iterates and steps, so its results must agree within the scene's accuracy (README "Presets":
+count exact, packing phi_s within 1e-3, width within 3 %)."""
+import pytest
+
+from conftest import run_scenes
+from engine import records, scene
+from engine.stepping import FactorReuse
+
+EARLY = ["time.t_end=0.004", "time.output_times=[0.001, 0.002, 0.004]"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    base = run_scenes(tmp_path_factory, "reuse", {
+        j: scene.load("cavity", EARLY + [f"solver.jacobian={j}"]) for j in ("fresh", "reuse-lu", "modified-newton")})
+    return {j: records.read_summary(f"{base}/{j}") for j in ("fresh", "reuse-lu", "modified-newton")}
+
+
+def _metrics(s):
+    return {round(m["t"], 9): m for m in s["metrics"] if m["t"] > 0}
+
+
+def test_kept_lu_takes_the_fresh_newton_steps(runs):
+    """Measured (1 rank): 197 steps (43 rejected) and 906 Newton iterations in both; 251
+    factorisations against 906, 7.4 GMRES iterations per Newton iteration; packing equal to 1e-13."""
+    f, r = runs["fresh"], runs["reuse-lu"]
+    assert r["status"] == "completed"
+    assert (r["steps"], r["rejected"]) == (f["steps"], f["rejected"])
+    assert abs(r["newton_iterations"] - f["newton_iterations"]) <= 0.02 * f["newton_iterations"]
+    assert f["factorisations"] == f["jacobian_assemblies"]
+    assert r["factorisations"] < 0.5 * r["newton_iterations"]      # the LU was kept ...
+    assert r["factorisations"] > 1                                 # ... and refreshed
+    assert r["linear_iterations"] > 2 * r["newton_iterations"]     # GMRES did the rest
+    mf, mr = _metrics(f), _metrics(r)
+    for t in mf:
+        assert mr[t]["cavities"] == mf[t]["cavities"]
+        assert mr[t]["packing_phi_s"] == pytest.approx(mf[t]["packing_phi_s"], abs=1e-8)
+        assert mr[t]["cavity_width_mean"] == pytest.approx(mf[t]["cavity_width_mean"], abs=1e-9)
+
+
+def test_modified_newton_keeps_the_scene_accuracy(runs):
+    """Measured (1 rank): 324 Jacobians and factorisations against 906 (2006 Newton iterations,
+    192 steps); count equal, packing to 3e-6, width to 0.6 % (one cell in one cavity)."""
+    f, m = runs["fresh"], runs["modified-newton"]
+    assert m["status"] == "completed"
+    assert m["jacobian_assemblies"] == m["factorisations"] < 0.6 * f["jacobian_assemblies"]
+    assert m["newton_iterations"] > m["jacobian_assemblies"]
+    mf, mm = _metrics(f), _metrics(m)
+    for t in mf:
+        assert mm[t]["cavities"] == mf[t]["cavities"] >= 6
+        assert abs(mm[t]["packing_phi_s"] - mf[t]["packing_phi_s"]) < 1e-3
+        assert abs(mm[t]["cavity_width_mean"] / mf[t]["cavity_width_mean"] - 1) < 0.03
+    for k in ("gas", "solid"):
+        assert abs(m["conserved"]["relative_drift"][k]) < 1e-10
+
+
+class _KSP:
+    reason, its = 2, 3
+
+    def getConvergedReason(self):
+        return self.reason
+
+    def getIterationNumber(self):
+        return self.its
+
+
+class _SNES:
+    def __init__(self):
+        self.ksp = _KSP()
+
+    def getKSP(self):
+        return self.ksp
+
+
+class _TS:
+    failures = 0
+
+    def getSNESFailures(self):
+        return self.failures
+
+
+@pytest.mark.parametrize("mode", ["reuse-lu", "modified-newton"])
+def test_refresh_rules(mode):
+    """When the factorisation is refreshed: after a failed Newton solve (at the retry's first
+    iteration), after a poor GMRES solve (reuse-lu), after a poor contraction (modified Newton);
+    never otherwise."""
+    keeper = object.__new__(FactorReuse)            # the rules only, without a TS
+    keeper.ts, keeper.mode, keeper.max_its, keeper.rate = _TS(), mode, 8, 0.5
+    keeper.failures, keeper.fnorm, keeper.want = 0, None, False
+    snes = _SNES()
+    keeper._monitor(snes, 0, 1.0)
+    keeper._monitor(snes, 1, 0.1)                    # good contraction, 3 GMRES iterations
+    assert not keeper.want
+    keeper.ts.failures = 1                           # the solve failed; TS retries
+    keeper._monitor(snes, 0, 1.0)
+    assert keeper.want
+    keeper.want = False
+    keeper._monitor(snes, 0, 1.0)                    # the same failure is not counted twice
+    assert not keeper.want
+    if mode == "reuse-lu":
+        snes.ksp.its = 9
+        keeper._monitor(snes, 1, 0.1)
+        assert keeper.want
+        keeper.want, snes.ksp.its, snes.ksp.reason = False, 3, -3     # GMRES stopped at its cap
+        keeper._monitor(snes, 2, 0.01)
+        assert keeper.want
+    else:
+        keeper._monitor(snes, 1, 0.6)                # contracted by 0.6 > 0.5
+        assert keeper.want
