@@ -8,8 +8,10 @@ from engine import fields
 pytestmark = serial_only
 
 FS = ["--set", "solver.linear='fieldsplit'"]
+# a fresh Jacobian per Newton iteration (the cavity scene's modified Newton refreshes on a
+# contraction threshold, which round-off differences of the linear solvers can flip)
 ARGS = ["run", "cavity", "--set", "time.t_end=0.002", "--set", "mesh.cells=500", "--set", "initial.grid=500",
-        "--quiet"]
+        "--set", "solver.jacobian='fresh'", "--quiet"]
 
 
 def test_fieldsplit_equals_direct(tmp_path):
