@@ -72,7 +72,7 @@ class RunState:
         done = self.problem.assemblies
         for k in ("residual", "jacobian"):
             out[f"{k}_assemblies"] = done[k] + self.base.get(f"{k}_assemblies", 0)
-        # a factorisation per Jacobian, unless solver.jacobian = "reuse" keeps them (FactorReuse)
+        # a factorisation per Jacobian, unless solver.jacobian keeps them (stepping.FactorReuse)
         out["factorisations"] = done.get("factorisations", done["jacobian"]) + self.base.get("factorisations", 0)
         return out
 

@@ -111,7 +111,8 @@ class Outputs:
                     problem.solve_algebraic()
                 except RuntimeError as e:
                     # an output must not end the run: the interpolant's own algebraic fields are
-                    # written instead, and the time is listed (summary "outputs_interpolated")
+                    # written instead (interpolated again: the failed Newton moved the state), and
+                    # the time is listed (summary "outputs_interpolated")
                     self._interpolate(state, max(t_out, state.t_prev))
                     state.extra.setdefault("outputs_interpolated", []).append(t_out)
                     if state.comm.rank == 0:

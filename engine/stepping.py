@@ -213,13 +213,11 @@ class FactorReuse:
         problem._keep.append(self)
 
     def ijacobian(self, ts, t, x, xdot, a, A, P):
-        if self.mode == "reuse-lu":
-            self.problem.ijacobian(ts, t, x, xdot, a, A, A)
-            if self.want:
-                A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
-        elif self.want:
+        if self.mode == "reuse-lu" or self.want:     # modified Newton: the kept Jacobian unassembled
             self.problem.ijacobian(ts, t, x, xdot, a, A, A)
         if self.want:
+            if P is not A:                               # reuse-lu: the preconditioner's copy
+                A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             self.problem.assemblies["factorisations"] += 1
             self.want = False
         return True
