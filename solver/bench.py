@@ -85,8 +85,8 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
             mr, _ = _metrics_at(ref_dir, t)
             m, s = _metrics_at(outdir / name, t)
             row.update(metric_errors(model, m, mr))
-            for k in ("wall_time", "steps", "rejected", "newton_iterations", "linear_iterations",
-                      "residual_assemblies", "jacobian_assemblies"):
+            for k in ("wall_time", "steps", "rejected", "snes_failures", "newton_iterations", "linear_iterations",
+                      "residual_assemblies", "jacobian_assemblies", "factorisations"):
                 row[k] = s.get(k)
             table.append(row)
     outdir.mkdir(parents=True, exist_ok=True)

@@ -95,14 +95,14 @@ LIQUID_SOLID_PARAMETERS = ("phi0", "Q0", "D", "varsigma", "Theta", "Gamma2", "ka
 
 # ---------------------------------------------------------------- constitutive laws (pointwise)
 
-def sigma0(J, D, varsigma):
-    """Undamaged neo-Hookean stress, Eq. (1D elastic law)."""
-    return (J - 1.0 / J + varsigma * np.log(J) / J) / D
+def sigma0(J, D, varsigma, lib=np):
+    """Undamaged neo-Hookean stress, Eq. (1D elastic law). lib: numpy or sympy (its log)."""
+    return (J - 1.0 / J + varsigma * lib.log(J) / J) / D
 
 
-def W_el0(J, D, varsigma):
+def W_el0(J, D, varsigma, lib=np):
     """Neo-Hookean strain energy with stretches (J, 1, 1)."""
-    L = np.log(J)
+    L = lib.log(J)
     return (J * J - 1.0 - 2.0 * L + varsigma * L * L) / (2.0 * D)
 
 
@@ -121,15 +121,34 @@ def effective_stress(J, d, D, varsigma, Theta):
     return sigma0(J, D, varsigma) * np.where(J > 1.0, degradation(d, Theta), 1.0)
 
 
-def pi_potentials(phi_g, phi_l, phi_s, chi_gl, chi_gs, potentials="derived"):
+def pi_potentials(phi_g, phi_l, phi_s, chi_gl, chi_gs, potentials="derived", lib=np):
     """Interaction potentials (the 1D Pi_g, Pi_l of section Reduction to 1D)."""
-    pi_g = np.log(phi_g) + phi_s + (1.0 - phi_g) * (chi_gl * phi_l + chi_gs * phi_s)
-    pi_l = np.log(phi_l) + phi_s + phi_g * (chi_gl * phi_g - chi_gs * phi_s)   # as printed
+    pi_g = lib.log(phi_g) + phi_s + (1.0 - phi_g) * (chi_gl * phi_l + chi_gs * phi_s)
+    pi_l = lib.log(phi_l) + phi_s + phi_g * (chi_gl * phi_g - chi_gs * phi_s)   # as printed
     if potentials == "derived":
         pi_l = pi_l + chi_gl * phi_g * phi_s        # ERRATA 1: d psi_mix / d varphi_l
     elif potentials != "as-printed":
         raise ValueError(f"potentials = {potentials!r}: 'derived' or 'as-printed'")
     return pi_g, pi_l
+
+
+def flux_driving_potentials(phi_g, phi_l, phi_s, sig, gx, gxx, lx, lxx, p: dict, potentials="derived", lib=np):
+    """mu_g, mu_l = Psi_a + sigma' + K (Eqs. KortewegND, the 1D Psi_g, Psi_l) from the fields,
+    their first and second x-derivatives (g: phi_g, l: phi_l) and the stress sigma'."""
+    Gamma1, Gamma2, Gamma3 = p["Gamma1"], p["Gamma2"], p["Gamma3"]
+    K = (Gamma1 * (phi_g * gxx - 0.5 * gx ** 2) + Gamma2 * (phi_l * lxx - 0.5 * lx ** 2)
+         + 0.5 * Gamma3 * (phi_g * lxx + phi_l * gxx - lx * gx))            # Eq. KortewegND
+    pi_g, pi_l = pi_potentials(phi_g, phi_l, phi_s, p["chi_gl"], p["chi_gs"], potentials, lib)
+    psi_g = pi_g - Gamma1 * gxx - 0.5 * Gamma3 * lxx
+    psi_l = pi_l - Gamma2 * lxx - 0.5 * Gamma3 * gxx
+    return psi_g + sig + K, psi_l + sig + K, K
+
+
+def mobilities(phi_g, phi, Mr):
+    """Coefficients of mu_g', mu_l' in the gas and porosity fluxes of Eqs. PhiGND, PhiND:
+    flux_g = Q0 phi_g - a_gg mu_g' + a_gl mu_l', flux_phi = Q0 phi - a_pg mu_g' - a_pl mu_l'."""
+    phi_l = phi - phi_g
+    return Mr * (1 - phi_g) * phi_g, phi_g * phi_l, Mr * (1 - phi) * phi_g, (1 - phi) * phi_l
 
 
 # ---------------------------------------------------------------- grid operators
@@ -258,22 +277,14 @@ def _damage_of(grid: Grid, J, p: dict):
 def three_phase_state(grid: Grid, phi_g, phi, p: dict, potentials="derived", d=None) -> dict:
     """Every derived quantity of the three-phase model at one time, from phi_g and phi
     (and d: by default solved from Eq. d ND for the current J)."""
-    Gamma1, Gamma2, Gamma3 = p["Gamma1"], p["Gamma2"], p["Gamma3"]
     phi_l = phi - phi_g
     phi_s = 1.0 - phi
     J = (1.0 - p["phi0"]) / phi_s                                            # 1D: J = phi_s^0 / phi_s
     if d is None:
         d = _damage_of(grid, J, p)
     sig = effective_stress(J, d, p["D"], p["varsigma"], p["Theta"])          # Eq. stressND
-    gx, gxx = grid.d1(phi_g), grid.d2(phi_g)
-    lx, lxx = grid.d1(phi_l), grid.d2(phi_l)
-    K = (Gamma1 * (phi_g * gxx - 0.5 * gx ** 2) + Gamma2 * (phi_l * lxx - 0.5 * lx ** 2)
-         + 0.5 * Gamma3 * (phi_g * lxx + phi_l * gxx - lx * gx))            # Eq. KortewegND
-    pi_g, pi_l = pi_potentials(phi_g, phi_l, phi_s, p["chi_gl"], p["chi_gs"], potentials)
-    psi_g = pi_g - Gamma1 * gxx - 0.5 * Gamma3 * lxx
-    psi_l = pi_l - Gamma2 * lxx - 0.5 * Gamma3 * gxx
-    mu_g = psi_g + sig + K
-    mu_l = psi_l + sig + K
+    mu_g, mu_l, K = flux_driving_potentials(phi_g, phi_l, phi_s, sig, grid.d1(phi_g), grid.d2(phi_g),
+                                            grid.d1(phi_l), grid.d2(phi_l), p, potentials)
     return dict(phi_g=phi_g, phi=phi, phi_l=phi_l, phi_s=phi_s, J=J, d=d,
                 sigma_xx=sig, K_xx=K, mu_g=mu_g, mu_l=mu_l)
 
@@ -281,15 +292,15 @@ def three_phase_state(grid: Grid, phi_g, phi, p: dict, potentials="derived", d=N
 def three_phase_rhs(grid: Grid, phi_g, phi, p: dict, potentials="derived", d=None):
     """(d phi_g/dt, d phi/dt) of Eqs. (PhiGND), (PhiND) in conservative form."""
     s = three_phase_state(grid, phi_g, phi, p, potentials, d)
-    Mr, Q0 = p["Mr"], p.get("Q0", 0.0)
-    phi_l = s["phi_l"]
+    Q0 = p.get("Q0", 0.0)
     Gg = grid.face_grad(s["mu_g"])
     Gl = grid.face_grad(s["mu_l"])
     fm = grid.face_mean
-    # gas flux: Q0 phi_g + (1 - phi_g) w_g - phi_g w_l, w_g = -Mr phi_g mu_g', w_l = -phi_l mu_l'
-    flux_g = Q0 * fm(phi_g) - Mr * fm((1 - phi_g) * phi_g) * Gg + fm(phi_g * phi_l) * Gl
+    # gas flux: Q0 phi_g + (1 - phi_g) w_g - phi_g w_l, w_g = -Mr phi_g mu_g', w_l = -phi_l mu_l';
     # porosity flux: Q0 phi + (1 - phi)(w_g + w_l)
-    flux_f = Q0 * fm(phi) - Mr * fm((1 - phi) * phi_g) * Gg - fm((1 - phi) * phi_l) * Gl
+    a_gg, a_gl, a_pg, a_pl = (fm(a) for a in mobilities(phi_g, phi, p["Mr"]))
+    flux_g = Q0 * fm(phi_g) - a_gg * Gg + a_gl * Gl
+    flux_f = Q0 * fm(phi) - a_pg * Gg - a_pl * Gl
     return -grid.div(flux_g), -grid.div(flux_f)
 
 
