@@ -77,10 +77,13 @@ STRIP = ["Gamma1=1e-3", "time.t_end=0.01", "time.outputs=4", "solver.rtol=1e-6",
 
 
 def test_strip_reproduces_1d(tmp_path_factory):
+    one = scene.load("gas-liquid", STRIP + ["mesh.cells=200"])
+    same_controller = [f"solver.petsc.{k}={v}" for k, v in one.solver["petsc"].items()]   # the 1D scene's
     base = run_scenes(tmp_path_factory, "strip", {
-        "1d": scene.load("gas-liquid", STRIP + ["mesh.cells=200"]),
-        "2d": scene.load("gas-liquid-2d", STRIP + ["mesh.cells=[200, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.005]]",
-                                                   "initial.axes=[0]"])})
+        "1d": one,
+        "2d": scene.load("gas-liquid-2d", STRIP + same_controller + ["mesh.cells=[200, 1]",
+                                                                     "mesh.domain=[[0.0, 1.0], [0.0, 0.005]]",
+                                                                     "initial.axes=[0]"])})
     if MPI.COMM_WORLD.rank != 0:
         return
     t1, x1, v1 = fields.read(f"{base}/1d", "phi_g")
