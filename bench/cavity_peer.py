@@ -44,7 +44,8 @@ from solver.run import run                      # noqa: E402
 
 TIMES = (0.004, 1.0)
 #: our solver's variants: (name, --set list)
-OURS = [("ours default", []), ("ours fresh Jacobian", ["solver.jacobian=fresh"]), ("ours fast", ["preset=fast"])]
+OURS = [("ours default", "cavity", []), ("ours fresh Jacobian", "cavity", ["solver.jacobian=fresh"]),
+        ("ours fast", "cavity", ["preset=fast"]), ("ours damage eliminated", "cavity-local", [])]
 
 
 def meets(errors: list[dict]) -> bool:
@@ -99,8 +100,8 @@ def main(argv=None) -> int:
         return rows
 
     table = []
-    for name, sets in OURS:
-        member = scenes.load("cavity", times_set + sets)
+    for name, scene_name, sets in OURS:
+        member = scenes.load(scene_name, times_set + sets)
         d = out / name.replace(" ", "-")
         t0 = time.perf_counter()
         run(member, str(d), quiet=True, comm=MPI.COMM_SELF)

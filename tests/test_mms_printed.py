@@ -57,26 +57,35 @@ def to_ufl(expr, xs, time):
     return sp.lambdify((x, t), expr, modules=[_UFL], cse=True)(xs, time)
 
 
-def solve(n, potentials):
-    sc = scene.load("cavity", SET + [f"mesh.cells={n}", f"potentials={potentials}"])
+def solve(n, potentials, local=False):
+    """L2 errors at T of (phi_g, phi, d): d an unknown (scene cavity) or, local, eliminated
+    (scene cavity-local, Lambda_d = 0: the exact d solves Eq. d ND, so it has no source)."""
+    if local:
+        sc = scene.load("cavity-local", [s for s in SET if not s.startswith("Lambda_d")] + [f"mesh.cells={n}"])
+    else:
+        sc = scene.load("cavity", SET + [f"mesh.cells={n}", f"potentials={potentials}"])
     p = dict(sc.parameters)
-    state = manufactured(p["phi0"])
-    src = mms1d.three_phase_sources(*state, p, potentials)
+    phi_g, phi, d = manufactured(p["phi0"])
+    if local:
+        d = mms1d.local_damage(phi, p)
+    src = mms1d.three_phase_sources(phi_g, phi, d, p, potentials)
 
     def source(v, consts, time):
-        q, r, _, _, e = v
+        q, r = v[:2]
         xs = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(q))[0]
         J = to_ufl(src["J"], xs, time)
         tension = ufl.gt(J, 1.0)
         S = [ufl.conditional(tension, to_ufl(a, xs, time), to_ufl(b, xs, time))
              for a, b in zip(src["tension"], src["compression"])]
         dxq = ufl.dx(metadata={"quadrature_degree": 8})
-        return -(S[0] * q + S[1] * r - S[2] / (2 * J) * e) * dxq
+        if local:
+            return -(S[0] * q + S[1] * r) * dxq
+        return -(S[0] * q + S[1] * r - S[2] / (2 * J) * v[4]) * dxq
 
     pb = build(sc, MPI.COMM_WORLD, source=source)
-    exact0 = [sp.lambdify(x, f.subs(t, 0), "numpy") for f in (state[0], state[1], state[2])]
-    interpolate_fields(pb, {name: (lambda X, f=f: f(X[0]) + 0 * X[0])
-                            for name, f in zip(("phi_g", "phi", "d"), exact0)})
+    fields0 = {"phi_g": phi_g, "phi": phi} if local else {"phi_g": phi_g, "phi": phi, "d": d}
+    interpolate_fields(pb, {name: (lambda X, f=sp.lambdify(x, e.subs(t, 0), "numpy"): f(X[0]) + 0 * X[0])
+                            for name, e in fields0.items()})
     pb.solve_algebraic()
     u = pb.create_vector()
     pb.get_state(u)
@@ -86,9 +95,12 @@ def solve(n, potentials):
     assert run.status == "completed", run.reason
     pb.set_state(u)
     xs = ufl.SpatialCoordinate(pb.mesh)[0]
+    J = to_ufl(src["J"], xs, T)
+    d_exact = ufl.conditional(ufl.gt(J, 1.0), to_ufl(d[0], xs, T), to_ufl(d[1], xs, T)) if local else to_ufl(d, xs, T)
+    d_h = pb.forms.outputs["d"] if local else pb.u.sub(4)
     errs = []
-    for i, f in zip((0, 1, 4), state):
-        e = pb.u.sub(i) - to_ufl(f, xs, T)
+    for u_h, f in ((pb.u.sub(0), to_ufl(phi_g, xs, T)), (pb.u.sub(1), to_ufl(phi, xs, T)), (d_h, d_exact)):
+        e = u_h - f
         val = dolfinx.fem.assemble_scalar(dolfinx.fem.form(e ** 2 * ufl.dx(metadata={"quadrature_degree": 8})))
         errs.append(np.sqrt(pb.comm.allreduce(val, op=MPI.SUM)))
     ts.destroy()
@@ -104,6 +116,16 @@ def test_printed_strong_form_second_order(potentials):
     e = np.array([solve(n, potentials) for n in CELLS])
     rates = np.log2(e[:-1] / e[1:])
     print(f"{potentials}: L2 errors (phi_g, phi, d) {e.tolist()}, orders {rates.tolist()}")
+    assert np.all(rates > 1.8), (e, rates)
+
+
+def test_eliminated_damage_second_order():
+    """The cavity scene with d eliminated (model three-phase-local: d the minimiser of the free
+    energy at the current stretch) against the printed equations with Lambda_d = 0, where Eq. d ND
+    gives d = 4 (1 - Theta) W+/(kappa_c + 4 (1 - Theta) W+) in tension: orders > 1.8."""
+    e = np.array([solve(n, "derived", local=True) for n in CELLS])
+    rates = np.log2(e[:-1] / e[1:])
+    print(f"local damage: L2 errors (phi_g, phi, d) {e.tolist()}, orders {rates.tolist()}")
     assert np.all(rates > 1.8), (e, rates)
 
 

@@ -38,6 +38,7 @@ FAST = ["--preset", "fast"]
 RUNS = {
     "cavity": ["cavity"],
     "cavity-as-printed": ["cavity", *PRINTED],
+    "cavity-local": ["cavity-local"],
     "D1.0": ["cavity", *FAST, "--set", "D=1.0"],
     "D1.1": ["cavity", *FAST, "--set", "D=1.1"],
     "printed-D1.6": ["cavity", *FAST, *PRINTED, "--set", "D=1.6"],
@@ -84,6 +85,22 @@ def test_default_cavity_run(runs):
     assert by_t[0.001]["cavities"] == 9 and by_t[0.004]["cavities"] == 8
     # d = 1 in the cavities, 0 in the packing
     assert m["d_max"] > 0.99
+
+
+def test_damage_eliminated_gives_the_cavity_results(runs):
+    """Scene cavity-local (d the local minimiser, no Lambda_d; README "Newton work per step", fourth
+    lever): the default cavity run's numbers within the same spread (measured 7, 0.0256, 0.6940;
+    9 cavities at t = 0.001, 8 at 0.004), with fewer factorisations."""
+    m, s = final(runs, "cavity-local")
+    print(f"cavity-local: {m['cavities']} cavities, width {m['cavity_width_mean']:.4f}, "
+          f"packing {m['packing_phi_s']:.4f}, {s['factorisations']} factorisations")
+    assert m["cavities"] == 7
+    assert m["cavity_width_mean"] == pytest.approx(0.0256, rel=0.035)
+    assert m["packing_phi_s"] == pytest.approx(0.6940, abs=1e-3)
+    by_t = {round(r["t"], 6): r for r in s["metrics"]}
+    assert by_t[0.001]["cavities"] == 9 and by_t[0.004]["cavities"] == 8
+    assert m["d_max"] > 0.99
+    assert s["factorisations"] < summary(runs / "cavity")["factorisations"]
 
 
 def test_as_printed_cavity_run(runs):

@@ -2,6 +2,8 @@
 (Eqs. PhiGND, PhiND, d ND with stressND and KortewegND), uniaxial kinematics."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import ufl
 
@@ -15,12 +17,29 @@ from forms.uniaxial import effective_stress, uniaxial_state
 grad, inner = ufl.grad, ufl.inner
 
 
+def local_damage(Pg, Pl, p, terms):
+    """The damage eliminated: d = argmin over d of psi at the current stretch (Eq. d ND without its
+    gradient term). psi is quadratic in d (g(d) W+ + kappa_c d^2/4), so d = -psi_d(0)/psi_dd,
+    both from the free energy by ufl.diff (= 4 (1 - Theta) W+ / (kappa_c + 4 (1 - Theta) W+))."""
+    D0 = ufl.variable(ufl.as_ufl(0.0))
+    psi_d = ufl.diff(energy.psi(uniaxial_state(Pg, Pl, 0, 0, D0, 0, p, solid=True), p,
+                                [t for t in terms if t in ("elastic", "damage")]), D0)
+    return -psi_d / ufl.diff(psi_d, D0)
+
+
 def build(u, u_t, v, p, terms, potentials="derived"):
-    phi_g, phi, nu_g, nu_l, d = u
-    q, r, vg, vl, e = v
+    """d an unknown (model three-phase) or, with four unknowns, eliminated (three-phase-local)."""
+    local = len(u) == 4
+    phi_g, phi, nu_g, nu_l = u[:4]
+    q, r, vg, vl = v[:4]
     Pg, Pl = ufl.variable(phi_g), ufl.variable(phi - phi_g)
     Gg, Gl = ufl.variable(grad(phi_g)), ufl.variable(grad(phi) - grad(phi_g))
-    D, Gd = ufl.variable(d), ufl.variable(grad(d))
+    if local:
+        d = D = local_damage(Pg, Pl, p, terms)
+        Gd = 0
+    else:
+        d, e = u[4], v[4]
+        D, Gd = ufl.variable(d), ufl.variable(grad(d))
     s = uniaxial_state(Pg, Pl, Gg, Gl, D, Gd, p, solid=True)
     f = energy.psi(s, p, terms) / s.J
     phi_l = phi - phi_g
@@ -32,8 +51,9 @@ def build(u, u_t, v, p, terms, potentials="derived"):
     e_x = ufl.as_vector([1.0])   # the uniaxial direction of the imposed mixture flux
     residual = (u_t[0] * q + u_t[1] * r) * lumped(q) \
         - inner(Q0 * phi_g * e_x + J_g, grad(q)) * dxg(q) - inner(Q0 * phi * e_x + J_phi, grad(r)) * dxg(r) \
-        + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (vg, vl)) \
-        + weak_derivative(f, D, Gd, e)
+        + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (vg, vl))
+    if not local:
+        residual += weak_derivative(f, D, Gd, e)
     phi_s = 1 - phi
     s0 = uniaxial_state(Pg, Pl, 0, 0, D, 0, p, solid=True)
     f_local = energy.psi(s0, p, terms) / s0.J
@@ -83,6 +103,7 @@ FIELDSPLIT = {"pc_fieldsplit_type": "multiplicative",
               "fieldsplit_transport_ksp_type": "preonly", "fieldsplit_transport_pc_type": "lu",
               "fieldsplit_damage_ksp_type": "preonly", "fieldsplit_damage_pc_type": "jacobi"}
 
+#: the damage as a field, Eq. d ND with its gradient term (kappa_c Lambda_d)
 MODEL = Model(
     name="three-phase", fields=("phi_g", "phi", "nu_g", "nu_l", "d"), algebraic=("nu_g", "nu_l", "d"),
     terms=("mix", "elastic", "damage", "interface"), parameters=PARAMETERS,
@@ -93,3 +114,10 @@ MODEL = Model(
     compared_fields=("phi_g", "phi_s"),
     compared_metrics=(("cavities", "count"), ("cavity_width_mean", "relative"), ("packing_phi_s", "absolute")),
     analyses=("lsa", "cavity-size"))
+
+#: the damage eliminated (local_damage): four unknowns, no Lambda_d. A scene that does not need the
+#: damage gradient (its length below the mesh size) models only what it needs (issue 13)
+MODEL_LOCAL = dataclasses.replace(
+    MODEL, name="three-phase-local", fields=MODEL.fields[:4], algebraic=("nu_g", "nu_l"),
+    parameters=tuple(k for k in PARAMETERS if k != "Lambda_d"), splits=None, bounds={},
+    fieldsplit_options={}, analyses=())

@@ -33,17 +33,33 @@ from . import fd1d
 x, t = sp.symbols("x t", real=True)
 
 
+def J_of(phi, p: dict):
+    """1D incompressibility: J = (1 - phi0)/(1 - phi)."""
+    return (1 - p["phi0"]) / (1 - phi)
+
+
+def local_damage(phi, p: dict):
+    """(d in tension, d in compression) solving Eq. d ND without its gradient term (Lambda_d = 0):
+    4 (1 - Theta)(1 - d) W+ = kappa_c d, so d = 4 (1 - Theta) W+ / (kappa_c + 4 (1 - Theta) W+)
+    in tension and 0 in compression (W+ = 0)."""
+    a = 4 * (1 - p["Theta"]) * fd1d.W_el0(J_of(phi, p), p["D"], p["varsigma"], lib=sp)
+    return a / (p["kappa_c"] + a), sp.Integer(0)
+
+
 def three_phase_sources(phi_g, phi, d, p: dict, potentials: str = "derived") -> dict:
     """{"tension": (S_g, S_phi, S_d), "compression": (S_g, S_phi, S_d), "J": J} for the
-    manufactured state (SymPy expressions in x, t); p: the paper's parameters (Q0 optional)."""
+    manufactured state (SymPy expressions in x, t; d one expression or a pair (in tension, in
+    compression)); p: the paper's parameters (Q0 optional, Lambda_d 0 if absent)."""
     phi_l = phi - phi_g
     phi_s = 1 - phi
-    J = (1 - p["phi0"]) / phi_s                               # 1D incompressibility
+    J = J_of(phi, p)
     D, vs, Theta = p["D"], p["varsigma"], p["Theta"]
-    kappa_c, Lambda_d, Q0 = p["kappa_c"], p["Lambda_d"], p.get("Q0", 0)
+    kappa_c, Lambda_d, Q0 = p["kappa_c"], p.get("Lambda_d", 0), p.get("Q0", 0)
     a_gg, a_gl, a_pg, a_pl = fd1d.mobilities(phi_g, phi, p["Mr"])
+    d_branch = dict(zip(("tension", "compression"), d if isinstance(d, tuple) else (d, d)))
     out = {"J": J}
     for branch, tension in (("tension", True), ("compression", False)):
+        d = d_branch[branch]
         sig0 = fd1d.sigma0(J, D, vs, lib=sp)
         sig = fd1d.degradation(d, Theta) * sig0 if tension else sig0          # Eq. stressND
         Wp = fd1d.W_el0(J, D, vs, lib=sp) if tension else 0
