@@ -668,6 +668,12 @@ def _check_cross(s: dict, model) -> None:
         warnings.warn(f"mesh.degree = {mesh['degree']}: model '{model.name}' is not consistent below degree "
                       f"{model.consistent_degree} (its fourth-order term misses the boundary layers by an error "
                       "that refinement does not remove; docs/model.md)", stacklevel=2)
+    if s["solver"]["jacobian"] == "modified-newton" and min(s["solver"]["rtol"], s["solver"]["atol"]) < 1e-6:
+        warnings.warn(f"solver.jacobian = 'modified-newton' at solver.rtol/atol = {s['solver']['rtol']:g}/"
+                      f"{s['solver']['atol']:g}: its linear contraction stops Newton just inside its tolerance, "
+                      "and below 1e-6 the time adaptor can reject every step (measured: the cavity scene on 4000 "
+                      "cells at 1e-7 stops at t = 0); solver.jacobian = 'fresh' is the robust choice there",
+                      stacklevel=2)
     if not time["t_end"] > time["t0"]:
         raise SceneError(f"time.t_end = {time['t_end']!r}: the time span ends before it starts "
                          f"(must be > time.t0 = {time['t0']})")

@@ -20,7 +20,10 @@ from engine import fields, records, scene as scenes
 from forms.models import MODELS
 from solver.studies import run_members
 
-REFERENCE = ["mesh.cells=4000", "solver.rtol=1e-7", "solver.atol=1e-7"]
+#: the reference takes a fresh Jacobian every Newton iteration whatever the scene's default: the kept
+#: factorisation's linear contraction stops Newton just inside its tolerance, and on 4000 cells at
+#: tol 1e-7 the cavity scene's modified Newton has every first step rejected (dt -> 6e-26)
+REFERENCE = ["mesh.cells=4000", "solver.rtol=1e-7", "solver.atol=1e-7", "solver.jacobian=fresh"]
 #: (cells, time tolerance, BDF order, element degree)
 VARIANTS = [(c, tol, 2, 1) for c in (250, 500, 1000, 2000) for tol in (1e-3, 1e-4, 1e-5)] + \
            [(1000, 1e-4, 1, 1), (1000, 1e-4, 3, 1), (250, 1e-5, 2, 2), (500, 1e-5, 2, 2)]
