@@ -72,34 +72,30 @@ def final(runs, name):
     return s["metrics"][-1], s
 
 
-def test_default_cavity_run(runs):
-    """README: 7 cavities at t = 1, mean width 0.026, packing phi_s 0.694 (measured 0.0256, 0.6940)."""
-    m, s = final(runs, "cavity")
-    print(f"cavity: {m['cavities']} cavities, width {m['cavity_width_mean']:.4f}, packing {m['packing_phi_s']:.4f}, "
-          f"{s['steps']} steps")
+def _the_cavity_numbers(runs, name):
+    """README: 7 cavities at t = 1, mean width 0.026, packing phi_s 0.694 (measured 0.0256, 0.6940);
+    the formation stage: 9 cavities by t = 0.001, 8 from t = 0.004 (the reference's 8 at 0.004);
+    d = 1 in the cavities. Returns the summary."""
+    m, s = final(runs, name)
+    print(f"{name}: {m['cavities']} cavities, width {m['cavity_width_mean']:.4f}, packing {m['packing_phi_s']:.4f}, "
+          f"{s['steps']} steps, {s['factorisations']} factorisations")
     assert m["cavities"] == 7
     assert m["cavity_width_mean"] == pytest.approx(0.0256, rel=0.035)
     assert m["packing_phi_s"] == pytest.approx(0.6940, abs=1e-3)
-    # the formation stage: 9 cavities by t = 0.001 (README), 8 from t = 0.004 (the reference's 8 at 0.004)
     by_t = {round(r["t"], 6): r for r in s["metrics"]}
     assert by_t[0.001]["cavities"] == 9 and by_t[0.004]["cavities"] == 8
-    # d = 1 in the cavities, 0 in the packing
     assert m["d_max"] > 0.99
+    return s
+
+
+def test_default_cavity_run(runs):
+    _the_cavity_numbers(runs, "cavity")
 
 
 def test_damage_eliminated_gives_the_cavity_results(runs):
     """Scene cavity-local (d the local minimiser, no Lambda_d; README "Newton work per step", fourth
-    lever): the default cavity run's numbers within the same spread (measured 7, 0.0256, 0.6940;
-    9 cavities at t = 0.001, 8 at 0.004), with fewer factorisations."""
-    m, s = final(runs, "cavity-local")
-    print(f"cavity-local: {m['cavities']} cavities, width {m['cavity_width_mean']:.4f}, "
-          f"packing {m['packing_phi_s']:.4f}, {s['factorisations']} factorisations")
-    assert m["cavities"] == 7
-    assert m["cavity_width_mean"] == pytest.approx(0.0256, rel=0.035)
-    assert m["packing_phi_s"] == pytest.approx(0.6940, abs=1e-3)
-    by_t = {round(r["t"], 6): r for r in s["metrics"]}
-    assert by_t[0.001]["cavities"] == 9 and by_t[0.004]["cavities"] == 8
-    assert m["d_max"] > 0.99
+    lever): the default cavity run's numbers within the same spread, with fewer factorisations."""
+    s = _the_cavity_numbers(runs, "cavity-local")
     assert s["factorisations"] < summary(runs / "cavity")["factorisations"]
 
 
