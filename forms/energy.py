@@ -177,6 +177,16 @@ def psi_damage(s: State, p: Mapping):
     return p["kappa_c"] * (s.d**2 / 4 + p["Lambda_d"] * ufl.dot(s.grad0_d, s.grad0_d))
 
 
+def local_damage(psi_of_d):
+    """The damage eliminated: the minimiser over d of psi at the current deformation (Eq. d ND
+    without its gradient term). psi_of_d(D) is psi with the damage D and no damage gradient;
+    psi is quadratic in d (g(d) W+ + kappa_c d^2/4), so d = -psi_d(0)/psi_dd, both by ufl.diff
+    (= 4 (1 - Theta) W+ / (kappa_c + 4 (1 - Theta) W+))."""
+    D0 = ufl.variable(ufl.as_ufl(0.0))
+    psi_d = ufl.diff(psi_of_d(D0), D0)
+    return -psi_d / ufl.diff(psi_d, D0)
+
+
 def psi_interface(s: State, p: Mapping):
     """Diffuse-interface energy (Eq. Psi4), times J."""
     gg, gl = s.grad_phi_g, s.grad_phi_l

@@ -60,6 +60,52 @@ def test_interval_equals_the_1d_cavity_model(interval_runs):
     assert np.all(np.diff(E) <= 1e-4 * np.abs(E).max())
 
 
+# --- the quasi-1D strip: a 2D mesh, the state uniform across it, through the cavities' opening ----
+STRIP_L = 0.256                        # two of the 1D scene's cavities; 250 Q3 cells per unit length
+STRIP = SMOOTH[:1] + ["initial.modes=13", "time.t_end=0.002", "time.output_times=[0.0005, 0.001, 0.002]"]
+
+
+@pytest.fixture(scope="module")
+def strip_runs(tmp_path_factory):
+    theta = scene.load("cavity-2d").parameters["Theta"]
+    on_strip = STRIP + [f"mesh.domain=[[0.0, {STRIP_L}], [0.0, 0.004]]", "mesh.cells=[64, 1]", "initial.axes=[0]"]
+    return run_scenes(tmp_path_factory, "tppstrip", {
+        "uniaxial": scene.load("cavity", STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256",
+                                                  f"Theta={theta}"]),
+        "eulerian": scene.load("cavity-2d", on_strip),
+        "local": scene.load("cavity-2d-local", on_strip)})
+
+
+@serial_only
+@pytest.mark.parametrize("run", ["eulerian", "local"])
+def test_strip_equals_the_1d_cavity_scene(strip_runs, run):
+    """cavity-2d (and cavity-2d-local: the damage eliminated) on a strip one Q3 cell wide,
+    64 x 1 cells on [0, 0.256] x [0, 0.004], the perturbation along x only, against the 1D
+    cavity scene (P1, the same cells per unit length as its 1000 on the unit interval, the same
+    seeded modes and parameters, cavity-2d's Theta) through the opening of its two cavities to
+    t = 0.002. Measured (field / local / 1D): 2 / 2 / 2 cavities at 5e-4, 1e-3, 2e-3; packing at
+    1e-3 0.69125 / 0.69122 / 0.69123, at 2e-3 0.69191 / 0.69208 / 0.69231; widths 0.0155, 0.0272
+    / 0.015, 0.027 (the 1D widths at 256, 512, 1024 cells equal to their node spacing 1e-3:
+    tolerance 1.5e-3 each). With the 1D model's Theta = 1e-4 this strip fails at t = 8.4e-4
+    (the layers that span it are slip planes held by Theta alone, docs/model.md)."""
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    s1, s2 = (records.read_summary(f"{strip_runs}/{k}") for k in ("uniaxial", run))
+    assert s1["status"] == s2["status"] == "completed", (s1["reason"], s2["reason"])
+    m1, m2 = _by_time(s1), _by_time(s2)
+    for t in (0.0005, 0.001, 0.002):
+        a, b = m1[t], m2[t]
+        widths = sorted(area / 0.004 for area in b["cavity_areas"])
+        print(f"t = {t}: cavities {a['cavities']} / {b['cavities']}, packing {a['packing_phi_s']:.5f} / "
+              f"{b['packing_phi_s']:.5f}, widths {sorted(a['cavity_widths'])} / {np.round(widths, 4)}")
+        assert b["cavities"] == a["cavities"] == 2
+        if t >= 0.001:                   # formed (at 5e-4 the cavities are still opening)
+            assert abs(b["packing_phi_s"] - a["packing_phi_s"]) < 1e-3
+            assert np.allclose(widths, sorted(a["cavity_widths"]), atol=1.5e-3)
+    for k in ("gas", "solid"):
+        assert abs(s2["conserved"]["relative_drift"][k]) < 1e-10
+
+
 def mode_growth(sets, n, axis=0):
     """(measured growth rate, LSA s(k)) of a small Fourier mode of wave number 2 pi n along
     `axis` of cavity-2d with `sets` (a unit length along that axis): the LSA's eigenvector in

@@ -5,6 +5,7 @@ from forms.models.base import Forms, Model
 
 MODELS = {m.MODEL.name: m.MODEL for m in (gas_liquid, three_phase, liquid_solid, cahn_hilliard, poromechanics,
                                            three_phase_poromechanics)}
-MODELS[three_phase.MODEL_LOCAL.name] = three_phase.MODEL_LOCAL
+for m in (three_phase.MODEL_LOCAL, three_phase_poromechanics.MODEL_LOCAL):
+    MODELS[m.name] = m
 
 __all__ = ["MODELS", "Forms", "Model"]

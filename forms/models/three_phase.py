@@ -18,13 +18,9 @@ grad, inner = ufl.grad, ufl.inner
 
 
 def local_damage(Pg, Pl, p, terms):
-    """The damage eliminated: d = argmin over d of psi at the current stretch (Eq. d ND without its
-    gradient term). psi is quadratic in d (g(d) W+ + kappa_c d^2/4), so d = -psi_d(0)/psi_dd,
-    both from the free energy by ufl.diff (= 4 (1 - Theta) W+ / (kappa_c + 4 (1 - Theta) W+))."""
-    D0 = ufl.variable(ufl.as_ufl(0.0))
-    psi_d = ufl.diff(energy.psi(uniaxial_state(Pg, Pl, 0, 0, D0, 0, p, solid=True), p,
-                                [t for t in terms if t in ("elastic", "damage")]), D0)
-    return -psi_d / ufl.diff(psi_d, D0)
+    """The damage eliminated at the current uniaxial stretch (energy.local_damage)."""
+    solid = [t for t in terms if t in ("elastic", "damage")]
+    return energy.local_damage(lambda D0: energy.psi(uniaxial_state(Pg, Pl, 0, 0, D0, 0, p, solid=True), p, solid))
 
 
 def build(u, u_t, v, p, terms, potentials="derived"):

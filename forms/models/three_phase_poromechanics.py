@@ -38,6 +38,8 @@ model's frame is a zero mixture velocity; they differ by a uniform drift).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import ufl
 
@@ -56,13 +58,26 @@ def mean_gradient(p, n):
 
 
 def build(u, u_t, v, p, terms):
-    us, phi_g, phi, nu_g, nu_l, mu_l, d = u
-    zeta, q, r, sg, sl, qq, e = v
+    """d an unknown (model three-phase-poromechanics) or, with six unknowns, eliminated
+    (three-phase-poromechanics-local)."""
+    local = len(u) == 6
+    us, phi_g, phi, nu_g, nu_l, mu_l = u[:6]
+    zeta, q, r, sg, sl, qq = v[:6]
     n = ufl.shape(us)[0]
     G = ufl.variable(mean_gradient(p, n) + grad(us))
     Pg, Gg = ufl.variable(phi_g), ufl.variable(grad(phi_g))
     Pl, Gl = ufl.variable(phi - phi_g), ufl.variable(grad(phi) - grad(phi_g))
-    D, Gd = ufl.variable(d), ufl.variable(grad(d))
+    if local:
+        # the minimiser at the current state, held fixed in the derivatives of f below: they are
+        # the partial ones at fixed d, equal to the total ones where d minimises f
+        solid = [t for t in terms if t in ("elastic", "damage")]
+        G0 = mean_gradient(p, n) + grad(us)
+        d = D = energy.local_damage(lambda D0: energy.psi(
+            eulerian.state(phi - phi_g, ufl.zero((n,)), G0, D0, 0, phi_g=phi_g), p, solid))
+        Gd = 0
+    else:
+        d, e = u[6], v[6]
+        D, Gd = ufl.variable(d), ufl.variable(grad(d))
     st = eulerian.state(Pl, Gl, G, D, Gd, phi_g=Pg, grad_g=Gg)
     f = energy.psi(st, p, terms) / st.J
     dxn = lumped(zeta)
@@ -78,8 +93,9 @@ def build(u, u_t, v, p, terms):
         + (phi_g * inner(zeta, grad(nu_g - nu_l)) + nu_l * inner(ufl.diff(g, G), dG)
            + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
         + (u_t[1] * q - inner(phi_g * v_s + w_g, grad(q))) * dxn \
-        + inner(v_s + w_g + w_l, grad(qq)) * dxn \
-        + weak_derivative(f, D, Gd, e, dxn)
+        + inner(v_s + w_g + w_l, grad(qq)) * dxn
+    if not local:
+        residual += weak_derivative(f, D, Gd, e, dxn)
     x = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(phi))
     J = (1 - p["phi0"]) / (1 - phi)
     outputs = {"phi_g": phi_g, "phi": phi, "phi_l": phi_l, "phi_s": 1 - phi, "d": d, "J": J,
@@ -139,3 +155,11 @@ MODEL = Model(
     elements={"u_s": ("vector", 1), "phi_g": ("scalar", 1), "phi": ("scalar", 1), "nu_g": ("scalar", 1),
               "nu_l": ("scalar", 1), "d": ("scalar", 1)},
     pinned=("u_s", "mu_l"), undrained_start=True, safe_step=True, consistent_degree=2)
+
+#: the damage eliminated (energy.local_damage): six unknowns, no Lambda_d; the cavity-2d scene's
+#: damage length (Lambda_d = 1e-8, l_d = 1e-4) is far below its mesh (node spacing 1.3e-3)
+MODEL_LOCAL = dataclasses.replace(
+    MODEL, name="three-phase-poromechanics-local", fields=MODEL.fields[:6], algebraic=MODEL.algebraic[:4],
+    parameters=tuple(k for k in PARAMETERS if k != "Lambda_d"),
+    splits={"mech": ("u_s",), "transport": MODEL.fields[1:6]},
+    elements={k: v for k, v in MODEL.elements.items() if k != "d"})
