@@ -60,6 +60,8 @@ PARAMETERS = {
     "kappa_c": (_gt(0), "cohesion kappa_c"),
     "Lambda_d": (_ge(0), "damage length Lambda_d = l_d^2/L^2"),
     "Q0": (_ANY, "imposed mixture flux Q_0"),
+    # cavity-2d (not in the paper: its base state is 1D): the base state's lateral stretch
+    "lambda_lat": (_gt(0), "lateral principal stretch of the compressed base state (1: uniaxial)"),
     # poromechanics: where the inflow Q0 enters the left face (not in the paper: its flow is 1D)
     "inlet_y": (_ANY, "centre y of the inlet on the left face"),
     "inlet_width": (_gt(0), "width of the inlet on the left face"),

@@ -23,8 +23,9 @@ EARLY = SMOOTH + ["time.t_end=0.004", "time.output_times=[0.001, 0.002, 0.004]"]
 
 @pytest.fixture(scope="module")
 def interval_runs(tmp_path_factory):
+    theta = scene.load("cavity-2d").parameters["Theta"]     # 1e-3: the 1D scene's 1e-4 is too soft in 2D
     return run_scenes(tmp_path_factory, "tpp1d", {
-        "uniaxial": scene.load("cavity", EARLY),
+        "uniaxial": scene.load("cavity", EARLY + [f"Theta={theta}"]),
         "eulerian": scene.load("cavity-2d", EARLY + ["mesh.domain=[0.0, 1.0]", "mesh.cells=400"])})
 
 
@@ -33,11 +34,12 @@ def _by_time(summary):
 
 
 def test_interval_equals_the_1d_cavity_model(interval_runs):
-    """400 Q3 cells against the scene's 1000 P1 cells, through the cavities' opening (t = 1e-3:
-    packing 0.675) to t = 4e-3. Measured: 6 = 6 cavities at each time; packing 0.67530 / 0.67548,
-    0.69262 / 0.69253, 0.69301 / 0.69292; mean widths 0.0283 / 0.0288, 0.0304 / 0.0312, 0.0308 /
-    0.0312 (the Eulerian widths are counted on 401 output vertices: +-0.0025). The gas and the
-    solid conserved (1e-10), the free energy falls."""
+    """400 Q3 cells against the scene's 1000 P1 cells at cavity-2d's Theta, through the
+    cavities' opening (t = 1e-3: packing 0.674) to t = 4e-3. Measured (Theta = 1e-3): 6 = 6
+    cavities at each time; packing 0.67411 / 0.67405, 0.69117 / 0.69129, 0.69156 / 0.69175; mean
+    widths 0.0285 / 0.0279, 0.0308 / 0.0304 twice (at Theta = 1e-4: within 2e-4 and 3 %; the
+    Eulerian widths are counted on 401 output vertices: +-0.0025). The gas and the solid
+    conserved (1e-10), the free energy falls."""
     if MPI.COMM_WORLD.rank != 0:
         return
     s1, s2 = (records.read_summary(f"{interval_runs}/{k}") for k in ("uniaxial", "eulerian"))
@@ -119,7 +121,9 @@ def mode_growth(sets, n, axis=0):
     from engine.problem import build
     sc = scene.load("cavity-2d", sets + ["initial.amplitude=0.0", "solver.rtol=1e-10", "solver.atol=1e-10"])
     p = sc.parameters
-    lin = lsa.Linearisation(p, sc.energy_terms)
+    dim = len(sc.mesh["cells"]) if isinstance(sc.mesh["cells"], list) else 1
+    # the plane wave is uniaxial along `axis` on the base state's lateral stretch (forms.uniaxial)
+    lin = lsa.Linearisation({**p, "lateral_dims": dim - 1}, sc.energy_terms)
     k = 2 * np.pi * n
     w, V = np.linalg.eig(lsa.Linearisation.operator(lin.matrices(), [k])[0])
     i = int(np.argmax(w.real))
@@ -128,11 +132,14 @@ def mode_growth(sets, n, axis=0):
     g0, f0 = p["S0"] * p["phi0"], p["phi0"] - abs(p["phi_star"])
     dphi = eps * (vec[0] + vec[1])
     pb = build(sc, MPI.COMM_SELF)
-    dim = pb.mesh.geometry.dim
+    assert pb.mesh.geometry.dim == dim
+    r = (1 - p["phi0"] + abs(p["phi_star"])) / (1 - p["phi0"])
+    inverse = [r * p["lambda_lat"] ** (dim - 1)] + [1 / p["lambda_lat"]] * (dim - 1)   # F0^-1 (the model's)
+    lateral = np.prod(inverse) / inverse[axis]       # phi - phi_b = (1 - phi0) lateral du_axis/dx_axis
 
     def displacement(x):
         u = np.zeros((dim, x.shape[1]))
-        u[axis] = dphi * np.sin(k * x[axis]) / ((1 - p["phi0"]) * k)
+        u[axis] = dphi * np.sin(k * x[axis]) / ((1 - p["phi0"]) * lateral * k)
         return u
     interpolate_fields(pb, {"phi_g": lambda x: g0 + eps * vec[0] * np.cos(k * x[axis]), "u_s": displacement,
                             "phi": lambda x: f0 + dphi * np.cos(k * x[axis])})
@@ -183,6 +190,26 @@ def test_mode_growth_in_2d_and_its_direction():
     print(f"along x {rate_x:.6g}, along y {rate_y:.6g}, LSA {s_k:.6g}")
     assert abs(rate_x - s_k) < 0.016 * s_k
     assert 0.1 < 1 - rate_y / rate_x < 0.25
+
+
+ISOTROPIC = "lambda_lat=((1 - phi0) / (1 - phi0 - phi_star)) ** 0.5"
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a dense 2 x 2 eigenproblem")
+def test_mode_growth_on_the_isotropic_base_state():
+    """The base state compressed isotropically in the plane (lambda_lat = 0.98058 both ways): a
+    plane wave along any direction is uniaxial along it with the lateral stretch lambda_lat, so
+    it grows at the 1D dispersion relation with that lateral stretch (forms.uniaxial,
+    lateral_dims = 1), the same along x and y. Measured (128 Q3 cells along the mode, n = 9):
+    3965.99 along x and along y, the LSA 3936.3 (0.75 %, the 128-cell error of the uniaxial
+    base's 0.8 %; with lateral stretch 1 the LSA is 4337.6)."""
+    h = 1 / 128
+    rate_x, s_k = mode_growth([f"mesh.domain=[[0.0, 1.0], [0.0, {h}]]", "mesh.cells=[128, 1]", ISOTROPIC], 9, axis=0)
+    rate_y, s_y = mode_growth([f"mesh.domain=[[0.0, {h}], [0.0, 1.0]]", "mesh.cells=[1, 128]", ISOTROPIC], 9, axis=1)
+    print(f"along x {rate_x:.6g}, along y {rate_y:.6g}, LSA {s_k:.6g}")
+    assert s_y == s_k and abs(s_k - 3936.3) < 0.1
+    assert abs(rate_x - s_k) < 0.016 * s_k and abs(rate_y - s_k) < 0.016 * s_k
+    assert abs(rate_x - rate_y) < 1e-4 * s_k          # isotropic: the same discretisation both ways
 
 
 # --- the periodic box: the 2D code path on a tiny mesh, before any cavity opens ---------------

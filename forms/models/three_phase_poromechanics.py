@@ -52,9 +52,14 @@ grad, inner, div = ufl.grad, ufl.inner, ufl.div
 
 
 def mean_gradient(p, n):
-    """E0: the displacement gradient of the base state, uniaxial along x (n x n)."""
-    e = -abs(p["phi_star"]) / (1 - p["phi0"])     # 1 - (1 - phi_b)/(1 - phi0), phi_b = phi0 - |phi_star|
-    return ufl.as_matrix([[e if (i, j) == (0, 0) else 0.0 for j in range(n)] for i in range(n)])
+    """E0: the displacement gradient of the base state (n x n), I - E0 = F0^-1 with
+    det F0^-1 = (1 - phi0 + |phi_star|)/(1 - phi0) (the porosity phi0 - |phi_star|), the lateral
+    principal stretches lambda_lat (1: uniaxial along x, the 1D model's state) and the stretch
+    along x what the porosity leaves."""
+    r = (1 - p["phi0"] + abs(p["phi_star"])) / (1 - p["phi0"])
+    lat = p["lambda_lat"]
+    inv = [r * lat ** (n - 1)] + [1 / lat] * (n - 1)      # the diagonal of F0^-1
+    return ufl.as_matrix([[1 - inv[i] if i == j else 0.0 for j in range(n)] for i in range(n)])
 
 
 def build(u, u_t, v, p, terms):
@@ -143,7 +148,7 @@ def metrics(snap, scene):
 
 
 PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
-              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d")
+              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat")
 
 MODEL = Model(
     name="three-phase-poromechanics", fields=("u_s", "phi_g", "phi", "nu_g", "nu_l", "mu_l", "d"),
