@@ -62,7 +62,6 @@ PARAMETERS = {
     "Q0": (_ANY, "imposed mixture flux Q_0"),
     # cavity-2d (not in the paper: its base state is 1D): the base state's lateral stretch
     "lambda_lat": (_gt(0), "lateral principal stretch of the compressed base state (1: uniaxial)"),
-    "eta_d": (_ge(0), "viscosity of the damage eta_d (eta_d d_t + delta E/delta d = 0; 0: the paper's)"),
     # poromechanics: where the inflow Q0 enters the left face (not in the paper: its flow is 1D)
     "inlet_y": (_ANY, "centre y of the inlet on the left face"),
     "inlet_width": (_gt(0), "width of the inlet on the left face"),

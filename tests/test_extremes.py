@@ -46,6 +46,11 @@ def test_case_keeps_the_contract(suite, case):
 #: toward phi_s = 0), 0.611 twice for D = 20). Every other case completes.
 STOPS = {"compaction-Theta-1e-8": (1.281, "min phi_s", "x = 0.000000"),
          "compaction-D-20": (0.611, "min phi_l", "x = 1.000000")}
+#: the 2D strip's stops (issue 12): Newton fails as a cavity opens, the diagnostic naming the
+#: solid fraction there; when depends on round-off (the slip planes' sliding mode grows from it:
+#: t = 8.4e-4 and 6.46e-4 for two output schedules of the Theta case), so only an upper bound of
+#: the time and of min phi_s (measured 2.6e-5 and 8.2e-4) is asserted
+STOPS_2D = {"cavity-2d-strip-Theta-1e-4": (0.002, 1e-4), "cavity-2d-strip-D-20": (0.002, 5e-3)}
 
 
 @serial_only
@@ -53,6 +58,11 @@ STOPS = {"compaction-Theta-1e-8": (1.281, "min phi_s", "x = 0.000000"),
 def test_case_outcome_is_the_measured_one(suite, case):
     out, _ = suite
     row = extremes.inspect(out / case)
+    if case in STOPS_2D:
+        t_max, phi_s_max = STOPS_2D[case]
+        assert row["outcome"] == "failed" and row["t_final"] < t_max, f"{case}: {row}"
+        assert float(row["reason"].split("min phi_s = ")[1].split()[0]) < phi_s_max, row["reason"]
+        return
     if case not in STOPS:
         assert row["outcome"] == "completed", f"{case}: {row}"
         return

@@ -99,8 +99,8 @@ def build(u, u_t, v, p, terms):
            + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
         + (u_t[1] * q - inner(phi_g * v_s + w_g, grad(q))) * dxn \
         + inner(v_s + w_g + w_l, grad(qq)) * dxn
-    if not local:     # Eq. d elliptic, with Miehe's viscous regularisation eta_d d_t (0: the paper's)
-        residual += weak_derivative(f, D, Gd, e, dxn) + p["eta_d"] * u_t[6] * e * dxn
+    if not local:
+        residual += weak_derivative(f, D, Gd, e, dxn)
     x = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(phi))
     J = (1 - p["phi0"]) / (1 - phi)
     outputs = {"phi_g": phi_g, "phi": phi, "phi_l": phi_l, "phi_s": 1 - phi, "d": d, "J": J,
@@ -148,7 +148,7 @@ def metrics(snap, scene):
 
 
 PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
-              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat", "eta_d")
+              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat")
 
 MODEL = Model(
     name="three-phase-poromechanics", fields=("u_s", "phi_g", "phi", "nu_g", "nu_l", "mu_l", "d"),
@@ -165,6 +165,6 @@ MODEL = Model(
 #: damage length (Lambda_d = 1e-8, l_d = 1e-4) is far below its mesh (node spacing 1.3e-3)
 MODEL_LOCAL = dataclasses.replace(
     MODEL, name="three-phase-poromechanics-local", fields=MODEL.fields[:6], algebraic=MODEL.algebraic[:4],
-    parameters=tuple(k for k in PARAMETERS if k not in ("Lambda_d", "eta_d")),
+    parameters=tuple(k for k in PARAMETERS if k != "Lambda_d"),
     splits={"mech": ("u_s",), "transport": MODEL.fields[1:6]},
     elements={k: v for k, v in MODEL.elements.items() if k != "d"})
