@@ -133,8 +133,8 @@ def mode_growth(sets, n, axis=0):
     dphi = eps * (vec[0] + vec[1])
     pb = build(sc, MPI.COMM_SELF)
     assert pb.mesh.geometry.dim == dim
-    r = (1 - p["phi0"] + abs(p["phi_star"])) / (1 - p["phi0"])
-    inverse = [r * p["lambda_lat"] ** (dim - 1)] + [1 / p["lambda_lat"]] * (dim - 1)   # F0^-1 (the model's)
+    from forms.models.three_phase_poromechanics import mean_gradient
+    inverse = [1 - float(mean_gradient(p, dim)[i, i]) for i in range(dim)]        # the diagonal of F0^-1
     lateral = np.prod(inverse) / inverse[axis]       # phi - phi_b = (1 - phi0) lateral du_axis/dx_axis
 
     def displacement(x):
@@ -182,8 +182,10 @@ def test_mode_growth_in_2d_and_its_direction():
     interval's rate, i.e. the 1D dispersion relation (measured 4372.27 against 4372.23; LSA
     4337.6). The base state is compressed along x only, so a mode along y is uniaxial along y
     with a lateral stretch (1 - phi0)/(1 - phi0 + |phi_star|) instead of 1: not the 1D problem.
-    Measured: it grows 17.5 % slower (3577 against 4337.6, n = 9; the stable n = 20 decays 1.2 %
-    faster)."""
+    Measured: it grows 17 % slower (3627.13 against 4372.27 along x, n = 9; 3577 before the
+    initial displacement carried the base state's compression along x, session 9). The 1D
+    relation with that lateral stretch (forms.uniaxial, lambda_lat = 1/r) gives 3552.8, 2.1 %
+    below: more than the 0.8 % along x, not yet explained, so not asserted."""
     h = 1 / 128
     rate_x, s_k = mode_growth([f"mesh.domain=[[0.0, 1.0], [0.0, {h}]]", "mesh.cells=[128, 1]"], 9, axis=0)
     rate_y, _ = mode_growth([f"mesh.domain=[[0.0, {h}], [0.0, 1.0]]", "mesh.cells=[1, 128]"], 9, axis=1)
