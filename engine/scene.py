@@ -621,6 +621,22 @@ def _evaluate_all(expressions: dict, values: dict) -> dict:
     return out
 
 
+#: Parameters added after runs were stored, with the value that reproduces the physics those runs
+#: had without them: a checkpoint written before a model gained one restarts with this value.
+NEUTRAL = {"lambda_lat": 1.0}
+
+
+def upgrade_stored(stored: dict) -> list[str]:
+    """Fill in, in place, the NEUTRAL parameters the stored scene's model now uses but the stored
+    scene predates; returns their names (to be reported)."""
+    model = MODELS.get(stored.get("model"))
+    params = stored.setdefault("parameters", {})
+    added = [k for k in (model.parameters if model else ()) if k not in params and k in NEUTRAL]
+    for k in added:
+        params[k] = NEUTRAL[k]
+    return added
+
+
 def from_resolved(data: dict) -> dict:
     """Scene input from a resolved scene (Scene.as_dict(), as stored in checkpoints):
     parameters given as expressions become expressions again, so --set still propagates."""

@@ -91,6 +91,17 @@ def _h(c):
     return c - 1 - ufl.ln(c)
 
 
+def _extreme_eigenvalues(C):
+    """(largest, smallest) eigenvalue of a symmetric 3 x 3 C (trigonometric formula)."""
+    q = ufl.tr(C) / 3
+    dev = C - q * ufl.Identity(3)
+    pp = ufl.sqrt(ufl.tr(dev * dev) / 6 + 1e-300)
+    r = ufl.det(dev / pp) / 2
+    r = ufl.max_value(ufl.min_value(r, 1 - 1e-12), -1 + 1e-12)
+    angle = ufl.acos(r) / 3
+    return q + 2 * pp * ufl.cos(angle), q + 2 * pp * ufl.cos(angle + 2 * ufl.pi / 3)
+
+
 def shear_split(C):
     """(S+, S-): the sums of h(c_i) over the principal values c_i of C above 1 and below 1
     (Tang et al. split of the shear part of W_el, appendix Solid Mechanics, on lambda_i^2 = c_i).
@@ -126,14 +137,7 @@ def shear_split(C):
     I2 = (ufl.tr(A) ** 2 - ufl.tr(A * A)) / 2
     all_up = ufl.And(ufl.ge(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.ge(I3, 0)))
     all_down = ufl.And(ufl.le(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.le(I3, 0)))
-    q = ufl.tr(C) / 3
-    dev = C - q * ufl.Identity(3)
-    pp = ufl.sqrt(ufl.tr(dev * dev) / 6 + 1e-300)
-    r = ufl.det(dev / pp) / 2
-    r = ufl.max_value(ufl.min_value(r, 1 - 1e-12), -1 + 1e-12)
-    angle = ufl.acos(r) / 3
-    c_max = q + 2 * pp * ufl.cos(angle)
-    c_min = q + 2 * pp * ufl.cos(angle + 2 * ufl.pi / 3)
+    c_max, c_min = _extreme_eigenvalues(C)
     two_up = ufl.lt(I3, 0)          # mixed with det(A) < 0: two above 1, the smallest below
     h_min, h_max = _h(c_min), _h(c_max)
     plus = ufl.conditional(all_up, whole, ufl.conditional(all_down, zero,
@@ -153,14 +157,56 @@ def _minus(x):
     return ufl.conditional(ufl.le(x, 1), x, 1)
 
 
+def tensile_product(C):
+    """The product of the principal values c_i of C above 1 (1 if none): the volume change the
+    tensile principal stretches alone would make, squared. Closed forms as in shear_split."""
+    n = ufl.shape(C)[0]
+    A = C - ufl.Identity(n)
+    one = ufl.as_ufl(1.0)
+    if n == 1:
+        return ufl.conditional(ufl.gt(A[0, 0], 0), C[0, 0], one)
+    if n == 2:
+        root = ufl.sqrt((C[0, 0] - C[1, 1]) ** 2 + 4 * C[0, 1] ** 2 + 1e-300)
+        c_hi = (ufl.tr(C) + root) / 2
+        return ufl.conditional(ufl.lt(ufl.det(A), 0), c_hi,
+                               ufl.conditional(ufl.gt(ufl.tr(A), 0), ufl.det(C), one))
+    if n != 3:
+        raise ValueError(f"no principal split for a {n} x {n} tensor")
+    I1, I3 = ufl.tr(A), ufl.det(A)
+    I2 = (ufl.tr(A) ** 2 - ufl.tr(A * A)) / 2
+    all_up = ufl.And(ufl.ge(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.ge(I3, 0)))
+    all_down = ufl.And(ufl.le(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.le(I3, 0)))
+    c_max, c_min = _extreme_eigenvalues(C)
+    return ufl.conditional(all_up, ufl.det(C), ufl.conditional(all_down, one, ufl.conditional(
+        ufl.lt(I3, 0), ufl.det(C) / c_min, c_max)))
+
+
+def dilation_weight(log_J2, log_P):
+    """omega = t^2 (3 - 2 t), t = log J^2 / log P (P: tensile_product), 0 for J <= 1: the share of
+    the principal (Tang) tension W+ that is tension of the packing (not in the paper; docs/model.md).
+    Grains separate only where the skeleton dilates: a stretch balanced by compression across it
+    (J <= 1) keeps them in contact, omega = 0; with no compressed direction t = 1, omega = 1, so
+    the uniaxial (1D) and all-tensile states keep the paper's split. omega'(0) = omega'(1) = 0: C^1."""
+    dilated = ufl.gt(log_J2, 0)
+    t = ufl.conditional(dilated, log_J2, 0) / ufl.conditional(dilated, log_P, 1)   # log P >= log J^2
+    return t**2 * (3 - 2 * t)
+
+
 def tension_compression(s: State, p: Mapping):
-    """(W+, W-): W_el at the tensile and compressive stretches (Tang et al. split)."""
+    """(W+, W-): W_el at the tensile and compressive stretches (Tang et al. split), the tensile
+    part weighted by dilation_weight (W+ + W- = W_el)."""
     if s.stretches is None:
         S_plus, S_minus = shear_split(s.C)
+        log_J2, log_P = ufl.ln(ufl.det(s.C)), ufl.ln(tensile_product(s.C))
     else:
         S_plus = sum(_h(_plus(lam) ** 2) for lam in s.stretches)
         S_minus = sum(_h(_minus(lam) ** 2) for lam in s.stretches)
-    return strain_energy(S_plus, _plus(s.J), p), strain_energy(S_minus, _minus(s.J), p)
+        log_J2 = 2 * sum(ufl.ln(lam) for lam in s.stretches)
+        log_P = 2 * sum(ufl.ln(_plus(lam)) for lam in s.stretches)
+    W_plus = strain_energy(S_plus, _plus(s.J), p)
+    W_minus = strain_energy(S_minus, _minus(s.J), p)
+    omega = dilation_weight(log_J2, log_P)
+    return omega * W_plus, W_minus + (1 - omega) * W_plus
 
 
 def psi_elastic(s: State, p: Mapping):

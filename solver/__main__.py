@@ -330,7 +330,7 @@ def main(argv=None) -> int:
         return 0
 
     # validate everything before importing PETSc or creating any output
-    petsc_started, skipped = False, []
+    petsc_started, skipped, notes = False, [], []
     try:
         if args.restart:
             # engine.checkpoint imports dolfinx, which starts PETSc: start it first, with the
@@ -343,6 +343,8 @@ def main(argv=None) -> int:
             try:
                 ckpt, skipped = _find_checkpoint(args.restart)
                 stored = records.read_meta(ckpt)["scene"]
+                notes = [f"the checkpoint predates parameters.{key}: it continues with the value that "
+                         f"reproduces its physics, {key} = {scenes.NEUTRAL[key]}" for key in scenes.upgrade_stored(stored)]
                 data = scenes.from_resolved(stored)
             except FileNotFoundError as e:
                 raise scenes.SceneError(f"--restart: {e}") from None
@@ -372,6 +374,8 @@ def main(argv=None) -> int:
         return 2
     for line in skipped:   # a damaged newer checkpoint: one line each
         _error(f"skipped {line}; restarting from {ckpt}", prefix="warning")
+    for line in notes:
+        _error(line, prefix="note")
 
     failed = None if petsc_started else _init_petsc(petsc_args)
     if failed:

@@ -23,9 +23,9 @@ EARLY = SMOOTH + ["time.t_end=0.004", "time.output_times=[0.001, 0.002, 0.004]"]
 
 @pytest.fixture(scope="module")
 def interval_runs(tmp_path_factory):
-    theta = scene.load("cavity-2d").parameters["Theta"]     # 1e-3: the 1D scene's 1e-4 is too soft in 2D
+    p = scene.load("cavity-2d").parameters     # Theta 1e-3: the 1D scene's 1e-4 is too soft in 2D
     return run_scenes(tmp_path_factory, "tpp1d", {
-        "uniaxial": scene.load("cavity", EARLY + [f"Theta={theta}"]),
+        "uniaxial": scene.load("cavity", EARLY + [f"Theta={p['Theta']}", f"Lambda_d={p['Lambda_d']}"]),
         "eulerian": scene.load("cavity-2d", EARLY + ["mesh.domain=[0.0, 1.0]", "mesh.cells=400"])})
 
 
@@ -69,11 +69,13 @@ STRIP = SMOOTH[:1] + ["initial.modes=13", "time.t_end=0.002", "time.output_times
 
 @pytest.fixture(scope="module")
 def strip_runs(tmp_path_factory):
-    theta = scene.load("cavity-2d").parameters["Theta"]
-    on_strip = STRIP + [f"mesh.domain=[[0.0, {STRIP_L}], [0.0, 0.004]]", "mesh.cells=[64, 1]", "initial.axes=[0]"]
+    p = scene.load("cavity-2d").parameters
+    # the base state compressed uniaxially along x: the 1D state itself
+    on_strip = STRIP + [f"mesh.domain=[[0.0, {STRIP_L}], [0.0, 0.004]]", "mesh.cells=[64, 1]", "initial.axes=[0]",
+                        "lambda_lat=1"]
     return run_scenes(tmp_path_factory, "tppstrip", {
         "uniaxial": scene.load("cavity", STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256",
-                                                  f"Theta={theta}"]),
+                                                  f"Theta={p['Theta']}", f"Lambda_d={p['Lambda_d']}"]),
         "eulerian": scene.load("cavity-2d", on_strip),
         "local": scene.load("cavity-2d-local", on_strip)})
 
@@ -122,8 +124,12 @@ def mode_growth(sets, n, axis=0):
     sc = scene.load("cavity-2d", sets + ["initial.amplitude=0.0", "solver.rtol=1e-10", "solver.atol=1e-10"])
     p = sc.parameters
     dim = len(sc.mesh["cells"]) if isinstance(sc.mesh["cells"], list) else 1
-    # the plane wave is uniaxial along `axis` on the base state's lateral stretch (forms.uniaxial)
-    lin = lsa.Linearisation({**p, "lateral_dims": dim - 1}, sc.energy_terms)
+    from forms.models.three_phase_poromechanics import mean_gradient
+    inverse = [1 - float(mean_gradient(p, dim)[i, i]) for i in range(dim)]        # the diagonal of F0^-1
+    # the plane wave is uniaxial along `axis` on the base state's stretch across it (forms.uniaxial)
+    across = {1 / inverse[i] for i in range(dim) if i != axis} or {1.0}
+    assert len(across) == 1
+    lin = lsa.Linearisation({**p, "lambda_lat": across.pop(), "lateral_dims": dim - 1}, sc.energy_terms)
     k = 2 * np.pi * n
     w, V = np.linalg.eig(lsa.Linearisation.operator(lin.matrices(), [k])[0])
     i = int(np.argmax(w.real))
@@ -133,8 +139,6 @@ def mode_growth(sets, n, axis=0):
     dphi = eps * (vec[0] + vec[1])
     pb = build(sc, MPI.COMM_SELF)
     assert pb.mesh.geometry.dim == dim
-    from forms.models.three_phase_poromechanics import mean_gradient
-    inverse = [1 - float(mean_gradient(p, dim)[i, i]) for i in range(dim)]        # the diagonal of F0^-1
     lateral = np.prod(inverse) / inverse[axis]       # phi - phi_b = (1 - phi0) lateral du_axis/dx_axis
 
     def displacement(x):
@@ -178,23 +182,26 @@ def test_single_mode_grows_at_lsa_rate(n):
 
 @pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a dense 2 x 2 eigenproblem")
 def test_mode_growth_in_2d_and_its_direction():
-    """In 2D, on strips one cell wide (128 Q3 cells along the mode): a mode along x grows at the
-    interval's rate, i.e. the 1D dispersion relation (measured 4372.27 against 4372.23; LSA
-    4337.6). The base state is compressed along x only, so a mode along y is uniaxial along y
-    with a lateral stretch (1 - phi0)/(1 - phi0 + |phi_star|) instead of 1: not the 1D problem.
-    Measured: it grows 17 % slower (3627.13 against 4372.27 along x, n = 9; 3577 before the
-    initial displacement carried the base state's compression along x, session 9). The 1D
-    relation with that lateral stretch (forms.uniaxial, lambda_lat = 1/r) gives 3552.8, 2.1 %
-    below: more than the 0.8 % along x, not yet explained, so not asserted."""
+    """In 2D, on strips one cell wide (128 Q3 cells along the mode), the base state compressed
+    uniaxially along x (lambda_lat = 1): a mode along x grows at the interval's rate, i.e. the 1D
+    dispersion relation (measured 4372.27 against 4372.23; LSA 4337.6). A mode along y is
+    uniaxial along y with the stretch across it (along x) 1/r = (1 - phi0)/(1 - phi0 + |phi_star|)
+    instead of 1: the 1D relation with that lateral stretch (forms.uniaxial) gives 3552.8, 18 %
+    slower. Measured 3577.83 (0.70 %). With Tang's split as printed it was 3627 (2.1 % off): the
+    lateral direction of this base sits on the switch c = 1 and the mode stretched it; the
+    dilation weight leaves a compressed state (J < 1) undamaged."""
     h = 1 / 128
-    rate_x, s_k = mode_growth([f"mesh.domain=[[0.0, 1.0], [0.0, {h}]]", "mesh.cells=[128, 1]"], 9, axis=0)
-    rate_y, _ = mode_growth([f"mesh.domain=[[0.0, {h}], [0.0, 1.0]]", "mesh.cells=[1, 128]"], 9, axis=1)
-    print(f"along x {rate_x:.6g}, along y {rate_y:.6g}, LSA {s_k:.6g}")
-    assert abs(rate_x - s_k) < 0.016 * s_k
-    assert 0.1 < 1 - rate_y / rate_x < 0.25
+    rate_x, s_x = mode_growth([f"mesh.domain=[[0.0, 1.0], [0.0, {h}]]", "mesh.cells=[128, 1]", "lambda_lat=1"], 9,
+                              axis=0)
+    rate_y, s_y = mode_growth([f"mesh.domain=[[0.0, {h}], [0.0, 1.0]]", "mesh.cells=[1, 128]", "lambda_lat=1"], 9,
+                              axis=1)
+    print(f"along x {rate_x:.6g} (LSA {s_x:.6g}), along y {rate_y:.6g} (LSA {s_y:.6g})")
+    assert abs(s_x - 4337.6) < 0.1 and abs(s_y - 3552.8) < 0.1
+    assert abs(rate_x - s_x) < 0.016 * s_x
+    assert abs(rate_y - s_y) < 0.016 * s_y
 
 
-ISOTROPIC = "lambda_lat=((1 - phi0) / (1 - phi0 - phi_star)) ** 0.5"
+ISOTROPIC = "lambda_lat=((1 - phi0) / (1 - phi0 - phi_star)) ** 0.5"    # cavity-2d's own
 
 
 @pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a dense 2 x 2 eigenproblem")

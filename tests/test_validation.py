@@ -273,3 +273,24 @@ def test_boundary_defaults_and_set():
     assert b["right"]["liquid"] == "drained" and b["top"]["skeleton"] == "rollers"
     assert scene.load("mandel-2d", ["boundary.top.load=2e-4"]).boundary["top"]["load"] == 2e-4
     assert set(scene.load("compaction-2d", ["mesh.periodic=[false, true]"]).boundary) == {"left", "right"}
+
+
+@serial_only
+def test_restart_of_a_checkpoint_that_predates_a_parameter(tmp_path):
+    """A checkpoint written before its model gained a parameter (here lambda_lat: cavity-2d's
+    stored scene without it) restarts with the value that reproduces the physics it ran
+    (engine.scene.NEUTRAL, 1: the uniaxial base) and says so; another value is refused."""
+    a = tmp_path / "a"
+    run_cli("run", "cavity-2d", "--set", "mesh.domain=[0.0, 0.25]", "--set", "mesh.cells=16",
+            "--set", "lambda_lat=1", "--set", "time.t_end=1e-7", "--set", "time.output_times=[1e-7]",
+            "--quiet", "--output", str(a), timeout=300)
+    for meta in a.glob("checkpoints/step-*/meta.json"):
+        m = json.loads(meta.read_text())
+        del m["scene"]["parameters"]["lambda_lat"]
+        meta.write_text(json.dumps(m))
+    p = run_cli("run", "--restart", str(a), "--set", "time.t_end=2e-7", "--quiet", timeout=300)
+    assert "predates parameters.lambda_lat" in p.stderr and "lambda_lat = 1.0" in p.stderr
+    assert json.loads((a / "summary.json").read_text())["status"] == "completed"
+    p = run_cli("run", "--restart", str(a), "--set", "lambda_lat=0.9", "--set", "time.t_end=3e-7",
+                check=False, timeout=300)
+    one_line_exit_2(p, "lambda_lat")
