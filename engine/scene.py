@@ -62,6 +62,8 @@ PARAMETERS = {
     "Q0": (_ANY, "imposed mixture flux Q_0"),
     # cavity-2d (not in the paper: its base state is 1D): the base state's lateral stretch
     "lambda_lat": (_gt(0), "lateral principal stretch of the compressed base state (1: uniaxial)"),
+    "dilation_split": ((lambda v: v in (0, 1), "0 or 1"), "0: Tang's tension/compression split (the paper's); 1: its tensile "
+                       "part weighted by the dilation (forms.energy.dilation_weight)"),
     # poromechanics: where the inflow Q0 enters the left face (not in the paper: its flow is 1D)
     "inlet_y": (_ANY, "centre y of the inlet on the left face"),
     "inlet_width": (_gt(0), "width of the inlet on the left face"),
@@ -623,7 +625,7 @@ def _evaluate_all(expressions: dict, values: dict) -> dict:
 
 #: Parameters added after runs were stored, with the value that reproduces the physics those runs
 #: had without them: a checkpoint written before a model gained one restarts with this value.
-NEUTRAL = {"lambda_lat": 1.0}
+NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0}
 
 
 def upgrade_stored(stored: dict) -> list[str]:

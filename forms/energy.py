@@ -193,8 +193,8 @@ def dilation_weight(log_J2, log_P):
 
 
 def tension_compression(s: State, p: Mapping):
-    """(W+, W-): W_el at the tensile and compressive stretches (Tang et al. split), the tensile
-    part weighted by dilation_weight (W+ + W- = W_el)."""
+    """(W+, W-): W_el at the tensile and compressive stretches (Tang et al. split); with the
+    parameter dilation_split = 1 the tensile part weighted by dilation_weight (W+ + W- = W_el)."""
     if s.stretches is None:
         S_plus, S_minus = shear_split(s.C)
         log_J2, log_P = ufl.ln(ufl.det(s.C)), ufl.ln(tensile_product(s.C))
@@ -205,6 +205,8 @@ def tension_compression(s: State, p: Mapping):
         log_P = 2 * sum(ufl.ln(_plus(lam)) for lam in s.stretches)
     W_plus = strain_energy(S_plus, _plus(s.J), p)
     W_minus = strain_energy(S_minus, _minus(s.J), p)
+    if not p.get("dilation_split", 0):          # Tang's split as printed (the paper's)
+        return W_plus, W_minus
     omega = dilation_weight(log_J2, log_P)
     return omega * W_plus, W_minus + (1 - omega) * W_plus
 

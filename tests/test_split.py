@@ -76,14 +76,14 @@ def test_tension_is_the_dilating_share(n):
     Fs = ufl.as_matrix([[b.symbols[n * i + j] for j in range(n)] for i in range(n)])
     F3 = ufl.as_matrix([[Fs[i, j] if i < n and j < n else (1.0 if i == j else 0.0) for j in range(3)]
                         for i in range(3)])
-    p = {"D": 2.0, "varsigma": 0.1}
+    p = {"D": 2.0, "varsigma": 0.1, "dilation_split": 1}
     s = energy.State(phi_g=0, phi_l=0, phi_s=0, grad_phi_g=0, grad_phi_l=0, F=F3, stretches=None,
                      d=0, grad0_d=0, C=Fs.T * Fs)
     plus, minus = (b.function(e) for e in energy.tension_compression(s, p))
     F, lam = _deformations(np.random.default_rng(n), n)
     args = [F[:, i, j] for i in range(n) for j in range(n)]
     got_plus, got_minus = plus(*args), minus(*args)
-    want_plus, want_minus = _tension_oracle(F, **p)
+    want_plus, want_minus = _tension_oracle(F, p["D"], p["varsigma"])
     assert np.abs(got_plus - want_plus).max() < 1e-10
     assert np.abs(got_minus - want_minus).max() < 1e-10
     J = np.prod(lam, axis=-1)

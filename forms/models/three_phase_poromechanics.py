@@ -148,7 +148,7 @@ def metrics(snap, scene):
 
 
 PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
-              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat")
+              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat", "dilation_split")
 
 MODEL = Model(
     name="three-phase-poromechanics", fields=("u_s", "phi_g", "phi", "nu_g", "nu_l", "mu_l", "d"),
