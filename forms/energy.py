@@ -102,6 +102,19 @@ def _extreme_eigenvalues(C):
     return q + 2 * pp * ufl.cos(angle), q + 2 * pp * ufl.cos(angle + 2 * ufl.pi / 3)
 
 
+def _sides_3d(C):
+    """Where the principal values of a symmetric 3 x 3 C lie against 1, from the signs of the
+    invariants of A = C - I (Descartes' rule for a real-rooted cubic): (all above, all below,
+    two above and the smallest below, largest eigenvalue, smallest eigenvalue)."""
+    A = C - ufl.Identity(3)
+    I1, I3 = ufl.tr(A), ufl.det(A)
+    I2 = (ufl.tr(A) ** 2 - ufl.tr(A * A)) / 2
+    all_up = ufl.And(ufl.ge(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.ge(I3, 0)))
+    all_down = ufl.And(ufl.le(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.le(I3, 0)))
+    c_max, c_min = _extreme_eigenvalues(C)
+    return all_up, all_down, ufl.lt(I3, 0), c_max, c_min
+
+
 def shear_split(C):
     """(S+, S-): the sums of h(c_i) over the principal values c_i of C above 1 and below 1
     (Tang et al. split of the shear part of W_el, appendix Solid Mechanics, on lambda_i^2 = c_i).
@@ -133,12 +146,7 @@ def shear_split(C):
         return plus, minus
     if n != 3:
         raise ValueError(f"no principal split for a {n} x {n} tensor")
-    I1, I3 = ufl.tr(A), ufl.det(A)
-    I2 = (ufl.tr(A) ** 2 - ufl.tr(A * A)) / 2
-    all_up = ufl.And(ufl.ge(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.ge(I3, 0)))
-    all_down = ufl.And(ufl.le(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.le(I3, 0)))
-    c_max, c_min = _extreme_eigenvalues(C)
-    two_up = ufl.lt(I3, 0)          # mixed with det(A) < 0: two above 1, the smallest below
+    all_up, all_down, two_up, c_max, c_min = _sides_3d(C)
     h_min, h_max = _h(c_min), _h(c_max)
     plus = ufl.conditional(all_up, whole, ufl.conditional(all_down, zero,
                            ufl.conditional(two_up, whole - h_min, h_max)))
@@ -172,13 +180,9 @@ def tensile_product(C):
                                ufl.conditional(ufl.gt(ufl.tr(A), 0), ufl.det(C), one))
     if n != 3:
         raise ValueError(f"no principal split for a {n} x {n} tensor")
-    I1, I3 = ufl.tr(A), ufl.det(A)
-    I2 = (ufl.tr(A) ** 2 - ufl.tr(A * A)) / 2
-    all_up = ufl.And(ufl.ge(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.ge(I3, 0)))
-    all_down = ufl.And(ufl.le(I1, 0), ufl.And(ufl.ge(I2, 0), ufl.le(I3, 0)))
-    c_max, c_min = _extreme_eigenvalues(C)
+    all_up, all_down, two_up, c_max, c_min = _sides_3d(C)
     return ufl.conditional(all_up, ufl.det(C), ufl.conditional(all_down, one, ufl.conditional(
-        ufl.lt(I3, 0), ufl.det(C) / c_min, c_max)))
+        two_up, ufl.det(C) / c_min, c_max)))
 
 
 def dilation_weight(log_J2, log_P):
