@@ -23,7 +23,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from engine import mesh as meshes
-from engine.scene import Scene
+from engine.scene import SWITCHES, Scene
 from forms.models import MODELS, Forms, Model
 
 
@@ -287,7 +287,8 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     u = dolfinx.fem.Function(V, name="state")
     u_t = dolfinx.fem.Function(V, name="state_t")
     shift = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
-    constants = {k: dolfinx.fem.Constant(mesh, PETSc.ScalarType(v)) for k, v in scene.parameters.items()}
+    constants = {k: float(v) if k in SWITCHES else dolfinx.fem.Constant(mesh, PETSc.ScalarType(v))
+                 for k, v in scene.parameters.items()}
 
     time = dolfinx.fem.Constant(mesh, PETSc.ScalarType(scene.time["t0"]))
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags) if tags is not None else None

@@ -627,6 +627,10 @@ def _evaluate_all(expressions: dict, values: dict) -> dict:
 #: had without them: a checkpoint written before a model gained one restarts with this value.
 NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0}
 
+#: parameters that choose between forms (branches taken when the forms are built): handed to the
+#: forms as numbers, every other parameter as a dolfinx Constant (a Constant is always truthy)
+SWITCHES = frozenset({"dilation_split"})
+
 
 def upgrade_stored(stored: dict) -> list[str]:
     """Fill in, in place, the NEUTRAL parameters the stored scene's model now uses but the stored

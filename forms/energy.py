@@ -209,7 +209,10 @@ def tension_compression(s: State, p: Mapping):
         log_P = 2 * sum(ufl.ln(_plus(lam)) for lam in s.stretches)
     W_plus = strain_energy(S_plus, _plus(s.J), p)
     W_minus = strain_energy(S_minus, _minus(s.J), p)
-    if not p.get("dilation_split", 0):          # Tang's split as printed (the paper's)
+    switch = p.get("dilation_split", 0)
+    if not isinstance(switch, (int, float)):    # a dolfinx Constant would always take the weight
+        raise TypeError("dilation_split chooses the form: pass it as a number, not a Constant")
+    if not switch:                              # Tang's split as printed (the paper's)
         return W_plus, W_minus
     omega = dilation_weight(log_J2, log_P)
     return omega * W_plus, W_minus + (1 - omega) * W_plus

@@ -61,9 +61,14 @@ def test_no_cavities_at_D05(runs):
 
 
 def test_one_rank_equals_two(runs):
+    # the step histories in the message: a difference with equal histories is a parallel bug, one
+    # with different histories an accept/reject decision that roundoff turned (seen once, session 10)
+    hist = {r: {k: summary(runs / r)[k] for k in ("steps", "rejected", "snes_failures", "newton_iterations")}
+            for r in ("r1", "r2")}
     for name in ("phi_g", "phi_s", "d"):
         t1, x1, v1 = fields.read(runs / "r1", name)
         t2, x2, v2 = fields.read(runs / "r2", name)
         np.testing.assert_allclose(t1, t2, rtol=1e-12)
-        assert np.abs(v1 - v2).max() < 1e-6, name
+        diff = np.abs(v1 - v2).max(axis=1)
+        assert diff.max() < 1e-6, (name, diff.tolist(), hist)
     assert summary(runs / "r1")["metrics"][-1]["cavities"] == summary(runs / "r2")["metrics"][-1]["cavities"]

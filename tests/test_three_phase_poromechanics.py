@@ -255,3 +255,29 @@ def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
     unbroken run does, to the time tolerance (the restart begins a new BDF history; measured
     8.5e-5 in phi_g, whose change is 1.2e-2, at time tolerance 1e-5)."""
     kill9_restart_on_one_rank(BOX, tmp_path / "killed", box_runs / "r1", ("phi_g", "X_0"), 3e-4)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: an energy evaluation")
+def test_the_split_switch_reaches_the_forms():
+    """dilation_split chooses the form in a built box (the engine hands it to the forms as a
+    number: as a dolfinx Constant, always truthy, 0 took the weight too). A damaged (d = 0.5)
+    box sheared at J < 1 (the isotropic base): Tang's split (0) degrades the tensile shear that
+    the dilation weight (1) keeps, so E(0) < E(1) by (1 - g(d)) times that tension; unsheared,
+    nothing is tensile and E(0) = E(1)."""
+    from engine.initial import interpolate_fields
+    from engine.problem import build
+    L = 0.125
+
+    def energy_of(split, shear):
+        sc = scene.load("cavity-2d", [f"dilation_split={split}", "mesh.cells=[4, 4]", "initial.amplitude=0.0"])
+        pb = build(sc, MPI.COMM_SELF)
+        k = 2 * np.pi / L
+        interpolate_fields(pb, {"phi_g": lambda x: 0.27 + 0 * x[0], "phi": lambda x: 0.48 + 0 * x[0],
+                                "d": lambda x: 0.5 + 0 * x[0],
+                                "u_s": lambda x: np.stack([shear / k * np.sin(k * x[1]), 0 * x[0]])})
+        return pb.free_energy()
+
+    sheared = {split: energy_of(split, 0.3) for split in (0, 1)}
+    plain = {split: energy_of(split, 0.0) for split in (0, 1)}
+    assert plain[0] == pytest.approx(plain[1], rel=1e-13, abs=1e-15)
+    assert sheared[1] - sheared[0] > 1e-3 * abs(sheared[1])
