@@ -64,6 +64,8 @@ PARAMETERS = {
     "lambda_lat": (_gt(0), "lateral principal stretch of the compressed base state (1: uniaxial)"),
     "dilation_split": ((lambda v: v in (0, 1), "0 or 1"), "0: Tang's tension/compression split (the paper's); 1: its tensile "
                        "part weighted by the dilation (forms.energy.dilation_weight)"),
+    "eta_s": (_ge(0), "viscosity of the skeleton eta_s (Kelvin-Voigt: eta_s sym grad v_s in its stress; "
+                      "0: the paper's)"),
     # poromechanics: where the inflow Q0 enters the left face (not in the paper: its flow is 1D)
     "inlet_y": (_ANY, "centre y of the inlet on the left face"),
     "inlet_width": (_gt(0), "width of the inlet on the left face"),
@@ -625,7 +627,7 @@ def _evaluate_all(expressions: dict, values: dict) -> dict:
 
 #: Parameters added after runs were stored, with the value that reproduces the physics those runs
 #: had without them: a checkpoint written before a model gained one restarts with this value.
-NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0}
+NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0, "eta_s": 0.0}
 
 #: parameters that choose between forms (branches taken when the forms are built): handed to the
 #: forms as numbers, every other parameter as a dolfinx Constant (a Constant is always truthy)

@@ -19,14 +19,18 @@ from engine import records, scene
 
 SMOOTH = ['initial.spectrum="modes"', "initial.modes=50"]
 EARLY = SMOOTH + ["time.t_end=0.004", "time.output_times=[0.001, 0.002, 0.004]"]
+#: the 1D cavity scene's damage length: the 1D reductions are compared there (cavity-2d's box uses
+#: a resolved 1e-5; on the strip 1e-5 gives a second cavity 3 nodes narrower than 1D, docs/model.md)
+PAPER_LAMBDA_D = scene.load("cavity").parameters["Lambda_d"]
 
 
 @pytest.fixture(scope="module")
 def interval_runs(tmp_path_factory):
     p = scene.load("cavity-2d").parameters     # Theta 1e-3: the 1D scene's 1e-4 is too soft in 2D
     return run_scenes(tmp_path_factory, "tpp1d", {
-        "uniaxial": scene.load("cavity", EARLY + [f"Theta={p['Theta']}", f"Lambda_d={p['Lambda_d']}"]),
-        "eulerian": scene.load("cavity-2d", EARLY + ["mesh.domain=[0.0, 1.0]", "mesh.cells=400"])})
+        "uniaxial": scene.load("cavity", EARLY + [f"Theta={p['Theta']}", f"Lambda_d={PAPER_LAMBDA_D}"]),
+        "eulerian": scene.load("cavity-2d", EARLY + ["mesh.domain=[0.0, 1.0]", "mesh.cells=400", "eta_s=0",
+                                                     f"Lambda_d={PAPER_LAMBDA_D}"])})
 
 
 def _by_time(summary):
@@ -72,10 +76,11 @@ def strip_runs(tmp_path_factory):
     p = scene.load("cavity-2d").parameters
     # the base state compressed uniaxially along x: the 1D state itself
     on_strip = STRIP + [f"mesh.domain=[[0.0, {STRIP_L}], [0.0, 0.004]]", "mesh.cells=[64, 1]", "initial.axes=[0]",
-                        "lambda_lat=1"]
+                        "lambda_lat=1", "eta_s=0",        # the 1D model has no skeleton viscosity
+                        f"Lambda_d={PAPER_LAMBDA_D}"]
     return run_scenes(tmp_path_factory, "tppstrip", {
         "uniaxial": scene.load("cavity", STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256",
-                                                  f"Theta={p['Theta']}", f"Lambda_d={p['Lambda_d']}"]),
+                                                  f"Theta={p['Theta']}", f"Lambda_d={PAPER_LAMBDA_D}"]),
         "eulerian": scene.load("cavity-2d", on_strip),
         "local": scene.load("cavity-2d-local", on_strip)})
 
@@ -121,7 +126,8 @@ def mode_growth(sets, n, axis=0):
     from engine import stepping
     from engine.initial import interpolate_fields
     from engine.problem import build
-    sc = scene.load("cavity-2d", sets + ["initial.amplitude=0.0", "solver.rtol=1e-10", "solver.atol=1e-10"])
+    sc = scene.load("cavity-2d", sets + ["initial.amplitude=0.0", "solver.rtol=1e-10", "solver.atol=1e-10",
+                                         "eta_s=0"])     # the LSA's model: no skeleton viscosity
     p = sc.parameters
     dim = len(sc.mesh["cells"]) if isinstance(sc.mesh["cells"], list) else 1
     from forms.models.three_phase_poromechanics import mean_gradient
@@ -281,3 +287,44 @@ def test_the_split_switch_reaches_the_forms():
     plain = {split: energy_of(split, 0.0) for split in (0, 1)}
     assert plain[0] == pytest.approx(plain[1], rel=1e-13, abs=1e-15)
     assert sheared[1] - sheared[0] > 1e-3 * abs(sheared[1])
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: a small box")
+def test_skeleton_viscosity_relaxes_a_shear_mode():
+    """eta_s, the Kelvin-Voigt viscosity of the skeleton, against the Rayleighian by hand: the
+    isochoric shear u_x = a sin(k y) of the undamaged base (F^-1 = [[q, -a k cos], [0, q]]) changes
+    neither phi nor the potentials, so no fluid moves; its energy is a^2 k^2 cos^2/(2 D q^2) per unit
+    area and its dissipation eta_s |sym grad v_s|^2 = eta_s (da/dt)^2 k^2 cos^2/(2 q^2), so
+    da/dt = -2 a/(eta_s D) exactly, for any a, k and base stretch q (docs/model.md)."""
+    import dolfinx
+    import ufl
+    from engine import stepping
+    from engine.initial import interpolate_fields
+    from engine.problem import build
+    eta_s, L = 1e-3, 0.125
+    sc = scene.load("cavity-2d", [f"eta_s={eta_s}", "mesh.cells=[4, 4]", "initial.amplitude=0.0",
+                                  "solver.rtol=1e-10", "solver.atol=1e-12"])
+    p = sc.parameters
+    k, a0 = 2 * np.pi / L, 0.05 / (2 * np.pi / L)              # a k = 0.05: a finite shear
+    pb = build(sc, MPI.COMM_SELF)
+    interpolate_fields(pb, {"phi_g": lambda x: p["S0"] * p["phi0"] + 0 * x[0],
+                            "phi": lambda x: p["phi0"] - abs(p["phi_star"]) + 0 * x[0],
+                            "u_s": lambda x: np.stack([a0 * np.sin(k * x[1]), 0 * x[0]])})
+    pb.solve_algebraic()          # u held (the undrained start would relax the shear at once)
+    x = pb.create_vector()
+    pb.get_state(x)
+    rate = 2 / (eta_s * p["D"])
+    ts = stepping.make_ts(pb, x, 0.0, 1e-3 / rate)
+    X = ufl.SpatialCoordinate(pb.mesh)
+    proj = dolfinx.fem.form(2 / L**2 * ufl.split(pb.u)[0][0] * ufl.sin(k * X[1])
+                            * ufl.dx(metadata={"quadrature_degree": 12}))
+    amp = {}
+    for t in (0.5 / rate, 2.0 / rate):
+        step_to(ts, t)
+        pb.set_state(x)
+        amp[t] = dolfinx.fem.assemble_scalar(proj)
+    ts.destroy()
+    measured = np.log(amp[0.5 / rate] / amp[2.0 / rate]) / (1.5 / rate)
+    assert measured == pytest.approx(rate, rel=1e-5)       # measured: 3.3e-6 (4 x 4 and 8 x 8 Q3)
+    d = pb.u.sub(6).collapse().x.array
+    assert np.abs(d).max() < 1e-10                  # compressed (J < 1): nothing tensile, no damage

@@ -10,7 +10,8 @@ potential mu_l = p + Psi_l (the multiplier of the no-void constraint) and the da
 the nodes of u's element but mu_l (one degree lower). E = integral of f dx, f = psi/J.
 
 The equations are the stationarity conditions of the Rayleighian
-    dE/dt + integral (|w_g|^2/(2 Mr phi_g) + |w_l|^2/(2 phi_l)) - integral mu_l div(v_s + w_g + w_l)
+    dE/dt + integral (|w_g|^2/(2 Mr phi_g) + |w_l|^2/(2 phi_l) + eta_s |sym grad v_s|^2/2)
+          - integral mu_l div(v_s + w_g + w_l)
 over v_s, the fluxes relative to the solid w_g, w_l and mu_l, with the kinematics of
 forms.eulerian and the gas carried by the solid (d phi_g/dt = -div(phi_g v_s + w_g)):
   constraint   phi = 1 - (1 - phi0) det(I - grad u_s)                      (Eq. Incompressibility)
@@ -19,10 +20,13 @@ forms.eulerian and the gas carried by the solid (d phi_g/dt = -div(phi_g v_s + w
                mu_g = nu_g - nu_l + mu_l                                  (Eq. Darcy-like)
   gas          d phi_g/dt + div(phi_g v_s + w_g) = 0                       (Eq. Gas evolution)
   equilibrium  phi_g zeta.grad(nu_g - nu_l) + nu_l dphi[zeta] + df/dgrad(u_s) : grad(F^-1 zeta)
+               + eta_s sym grad v_s : sym grad zeta
                = mu_l div zeta for all zeta                                 (Eqs. momentumconservation)
   continuity   div(v_s + w_g + w_l) = 0, v_s = F du/dt                    (Eq. Q equation)
   damage       delta E/delta d = 0                                          (Eq. d elliptic)
-so that dE/dt = -integral (Mr phi_g |grad mu_g|^2 + phi_l |grad mu_l|^2). With phi_g = 0 this
+so that dE/dt = -integral (Mr phi_g |grad mu_g|^2 + phi_l |grad mu_l|^2 + eta_s |sym grad v_s|^2).
+eta_s, a Kelvin-Voigt viscosity of the skeleton, is not in the paper (eta_s = 0 is its model): its
+skeleton moves instantly, which the damaged box cannot follow (docs/model.md). With phi_g = 0 this
 is the poromechanics model; in 1D its mu_g - mu_l = nu_g - nu_l is the 1D model's (Eqs. PhiGND,
 PhiND: the potentials there come from eliminating mu_l with the uniaxial equilibrium).
 
@@ -96,7 +100,8 @@ def build(u, u_t, v, p, terms):
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (sg, sl), dxn) \
         + (phi_g * inner(zeta, grad(nu_g - nu_l)) + nu_l * inner(ufl.diff(g, G), dG)
-           + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
+           + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)
+           + p["eta_s"] * inner(ufl.sym(grad(v_s)), ufl.sym(grad(zeta)))) * dxn \
         + (u_t[1] * q - inner(phi_g * v_s + w_g, grad(q))) * dxn \
         + inner(v_s + w_g + w_l, grad(qq)) * dxn
     if not local:
@@ -148,7 +153,7 @@ def metrics(snap, scene):
 
 
 PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
-              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat", "dilation_split")
+              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat", "dilation_split", "eta_s")
 
 MODEL = Model(
     name="three-phase-poromechanics", fields=("u_s", "phi_g", "phi", "nu_g", "nu_l", "mu_l", "d"),
@@ -161,8 +166,8 @@ MODEL = Model(
               "nu_l": ("scalar", 1), "d": ("scalar", 1)},
     pinned=("u_s", "mu_l"), undrained_start=True, safe_step=True, consistent_degree=2)
 
-#: the damage eliminated (energy.local_damage): six unknowns, no Lambda_d; the cavity-2d scene's
-#: damage length (Lambda_d = 1e-8, l_d = 1e-4) is far below its mesh (node spacing 1.3e-3)
+#: the damage eliminated (energy.local_damage): six unknowns, no Lambda_d (the limit of the paper's
+#: damage length 1e-8, l_d = 1e-4, far below the box's node spacing 1.3e-3)
 MODEL_LOCAL = dataclasses.replace(
     MODEL, name="three-phase-poromechanics-local", fields=MODEL.fields[:6], algebraic=MODEL.algebraic[:4],
     parameters=tuple(k for k in PARAMETERS if k != "Lambda_d"),
