@@ -76,12 +76,11 @@ def strip_runs(tmp_path_factory):
     p = scene.load("cavity-2d").parameters
     # the base state compressed uniaxially along x: the 1D state itself
     on_strip = STRIP + [f"mesh.domain=[[0.0, {STRIP_L}], [0.0, 0.004]]", "mesh.cells=[64, 1]", "initial.axes=[0]",
-                        "lambda_lat=1", "eta_s=0",        # the 1D model has no skeleton viscosity
-                        f"Lambda_d={PAPER_LAMBDA_D}"]
+                        "lambda_lat=1", "eta_s=0"]        # the 1D model has no skeleton viscosity
     return run_scenes(tmp_path_factory, "tppstrip", {
         "uniaxial": scene.load("cavity", STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256",
                                                   f"Theta={p['Theta']}", f"Lambda_d={PAPER_LAMBDA_D}"]),
-        "eulerian": scene.load("cavity-2d", on_strip),
+        "eulerian": scene.load("cavity-2d", on_strip + [f"Lambda_d={PAPER_LAMBDA_D}"]),
         "local": scene.load("cavity-2d-local", on_strip)})
 
 
