@@ -3,7 +3,9 @@
 Pure numpy: the engine gathers a Snapshot, the models' metrics read it. In 1D the nodes are
 sorted by x (on a periodic interval the duplicate end point is dropped), so a field is a
 profile; in 2D/3D regions are the connected components of the node graph of the cells, with
-the nodes on opposite periodic faces identified."""
+the nodes on opposite periodic faces identified; their shapes (region_shapes: size, centroid,
+gyration tensor, aspect ratio, circularity, whether they wind around the periodic box) and the
+nearest-neighbour distances of their centroids (minimum image)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -82,6 +84,14 @@ def _identify_periodic(snap: Snapshot) -> np.ndarray:
     return rep.ravel()
 
 
+def _cell_edges(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols): every ordered pair of distinct nodes of a cell, c the (n_cells, k) nodes."""
+    k = c.shape[1]
+    rows = np.concatenate([c[:, i] for i in range(k) for j in range(k) if i != j])
+    cols = np.concatenate([c[:, j] for i in range(k) for j in range(k) if i != j])
+    return rows, cols
+
+
 def regions(snap: Snapshot, mask: np.ndarray) -> list[np.ndarray]:
     """Connected regions of the nodes where mask holds (nodes of a cell are neighbours), as
     arrays of node indices; periodic images are joined."""
@@ -95,10 +105,7 @@ def regions(snap: Snapshot, mask: np.ndarray) -> list[np.ndarray]:
     n = int(rep.max()) + 1
     m = np.zeros(n, dtype=bool)
     m[rep[mask]] = True
-    c = rep[snap.cells]
-    k = c.shape[1]
-    rows = np.concatenate([c[:, i] for i in range(k) for j in range(k) if i != j])
-    cols = np.concatenate([c[:, j] for i in range(k) for j in range(k) if i != j])
+    rows, cols = _cell_edges(rep[snap.cells])
     keep = m[rows] & m[cols]
     g = coo_matrix((np.ones(keep.sum()), (rows[keep], cols[keep])), shape=(n, n))
     _, labels = connected_components(g, directed=False)
@@ -107,6 +114,135 @@ def regions(snap: Snapshot, mask: np.ndarray) -> list[np.ndarray]:
         nodes = np.flatnonzero(m & (labels == lab))
         out.append(np.flatnonzero(np.isin(rep, nodes)))
     return out
+
+
+# --- 2D/3D: shapes and arrangement of regions ---------------------------------------
+
+def grid_spacing(snap: Snapshot) -> np.ndarray:
+    """Node spacing per axis of a uniform tensor grid: the box length over the number of distinct
+    node coordinates (periodic axis: the nodes at hi are those at lo) or over that number less one."""
+    scale = max(hi - lo for lo, hi in snap.domain)
+    h = []
+    for a, ((lo, hi), per) in enumerate(zip(snap.domain, snap.periodic)):
+        v = snap.x[:, a]
+        if per:
+            v = np.where(np.isclose(v, hi, atol=1e-9 * scale), lo, v)
+            v = lo + np.mod(v - lo, hi - lo)
+        n = np.unique(np.round(v / (1e-7 * scale))).size
+        h.append((hi - lo) / (n if per else max(n - 1, 1)))
+    return np.array(h)
+
+
+def _unwrap(y: np.ndarray, rows: np.ndarray, cols: np.ndarray, lengths: np.ndarray):
+    """(z, wraps): positions z of a connected region's nodes, y shifted by whole periods so that
+    every edge (rows, cols) of the region's node graph is its minimum image, and per axis whether
+    that is impossible (a cycle of the graph winds around the periodic box).
+
+    z is propagated along a breadth-first spanning tree from node 0 (a tree edge p -> v adds the
+    minimum image of y_v - y_p; the periods are summed down the tree by pointer jumping); then
+    every edge is checked: an edge whose z difference is off its minimum image by a period closes
+    a winding cycle. lengths: the period per axis, inf on a non-periodic axis; a cell's edges are
+    shorter than half of it (at least 3 cells per periodic axis)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+    n = y.shape[0]
+    per = np.isfinite(lengths)
+    L = np.where(per, lengths, 1.0)
+
+    def periods(d):
+        """Whole periods in the displacements d (0 on a non-periodic axis)."""
+        return np.where(per, np.round(d / L), 0.0)
+
+    g = coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n)).tocsr()
+    _, pred = breadth_first_order(g, 0, directed=False, return_predecessors=True)
+    parent = np.where(pred < 0, np.arange(n), pred)           # the root (and any unreached node): itself
+    k = -periods(y - y[parent])            # periods added along the tree edge parent -> v
+    anc = parent.copy()
+    while np.any(anc != anc[anc]):      # k[v]: the sum from v up to (excluding) anc[v]
+        k, anc = k + k[anc], anc[anc]
+    z = y + k * L
+    dy = y[cols] - y[rows]
+    off = periods(z[cols] - z[rows] - (dy - L * periods(dy)))   # 0 on every edge unless it winds
+    return z, np.any(off != 0, axis=0)
+
+
+def region_shapes(snap: Snapshot, regs) -> list[dict]:
+    """Shape of each region of regions(snap, mask) (2D/3D), as a dict:
+      size         unique nodes times the node cell measure prod(grid_spacing) (area / volume)
+      spanning     the region winds around the periodic box (a cycle of its node graph does:
+                   a stripe, a percolating cluster); then its centroid and moments are NaN
+      wraps        per axis, whether it winds around along that axis
+      centroid     mean of the unwrapped node positions (see _unwrap), mapped into the box
+      eigenvalues  ascending, of the gyration tensor C: the covariance of the unwrapped node
+                   positions plus h_a^2/12 on the diagonal, i.e. the second moment of the union of
+                   the nodes' cells (a one-node region: a cell, not a point)
+      aspect       sqrt(lambda_max / lambda_min): 1 for a disc or sphere, a/b for an ellipse
+      circularity  the moment compactness: size over that of the ellipse (ellipsoid) with the same
+                   second moments. A filled ellipse of semi-axes a, b has C eigenvalues a^2/4,
+                   b^2/4, so area pi a b = 4 pi sqrt(det C); a filled ellipsoid has a^2/5, b^2/5,
+                   c^2/5, so volume 4/3 pi a b c = 4/3 pi 5^(3/2) sqrt(det C). 1 for any filled
+                   ellipse/ellipsoid, < 1 otherwise (the ellipse minimises det C at a given area):
+                   low for non-convex, ragged, hollow or branched shapes."""
+    if snap.dim < 2:
+        raise ValueError("region_shapes needs a 2D/3D snapshot (cells)")
+    dim = snap.dim
+    rep = _identify_periodic(snap)
+    n_rep = int(rep.max()) + 1
+    first = np.empty(n_rep, dtype=np.int64)
+    first[rep] = np.arange(rep.size)                # one node per representative
+    y = snap.x[first]
+    lo = np.array([a for a, _ in snap.domain])
+    lengths = np.array([hi - a if per else np.inf for (a, hi), per in zip(snap.domain, snap.periodic)])
+    per, L = np.isfinite(lengths), np.where(np.isfinite(lengths), lengths, 1.0)
+    h = grid_spacing(snap)
+    cell = float(np.prod(h))
+    const = 4 * np.pi if dim == 2 else 4 / 3 * np.pi * 5 ** 1.5
+    label, local = np.full(n_rep, -1), np.zeros(n_rep, dtype=np.int64)
+    members = []
+    for i, nodes in enumerate(regs):
+        r = np.unique(rep[np.asarray(nodes, dtype=np.int64)])
+        label[r], local[r] = i, np.arange(r.size)
+        members.append(r)
+    rows, cols = _cell_edges(rep[snap.cells])
+    keep = (label[rows] >= 0) & (label[rows] == label[cols])
+    rows, cols = rows[keep], cols[keep]
+    order = np.argsort(label[rows], kind="stable")
+    rows, cols = rows[order], cols[order]
+    bounds = np.searchsorted(label[rows], np.arange(len(members) + 1))
+    out = []
+    for i, r in enumerate(members):
+        e = slice(bounds[i], bounds[i + 1])
+        z, wraps = _unwrap(y[r], local[rows[e]], local[cols[e]], lengths)
+        nan = np.full(dim, np.nan)
+        shape = {"size": r.size * cell, "nodes": int(r.size), "spanning": bool(wraps.any()),
+                 "wraps": [bool(w) for w in wraps], "centroid": nan, "eigenvalues": nan,
+                 "aspect": float("nan"), "circularity": float("nan")}
+        if not shape["spanning"]:
+            c = z.mean(axis=0)
+            C = (z - c).T @ (z - c) / r.size + np.diag(h ** 2 / 12)
+            lam = np.linalg.eigvalsh(C)
+            shape.update(centroid=np.where(per, lo + np.mod(c - lo, L), c), eigenvalues=lam,
+                aspect=float(np.sqrt(lam[-1] / lam[0])),
+                circularity=float(shape["size"] / (const * np.sqrt(np.prod(lam)))))
+        out.append(shape)
+    return out
+
+
+def nearest_neighbour_distances(centroids, domain, periodic) -> np.ndarray:
+    """Distance from each centroid to the nearest other one, with the minimum-image convention on
+    the periodic axes, the centroid's own periodic images included: one region in a periodic box
+    (a periodic array of one region per box) has its nearest neighbour at the smallest periodic
+    box length (inf if no axis is periodic). No centroids: an empty array."""
+    c = np.asarray(centroids, dtype=float).reshape(-1, len(domain))
+    if c.shape[0] == 0:
+        return np.zeros(0)
+    L = np.array([hi - lo for lo, hi in domain], dtype=float)
+    per = np.asarray(periodic, dtype=bool)
+    d = c[:, None, :] - c[None, :, :]
+    d = np.where(per, d - L * np.round(d / L), d)
+    dist = np.sqrt((d ** 2).sum(axis=-1))
+    np.fill_diagonal(dist, L[per].min() if per.any() else np.inf)
+    return dist.min(axis=1)
 
 
 def count_regions(snap: Snapshot, name: str, threshold: float, above: bool = True) -> int:

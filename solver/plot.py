@@ -64,8 +64,12 @@ def fields2d(outdir: Path, names=None, times=None, max_frames: int = 4) -> Path:
 
 def profiles(outdir: Path, names=None, times=None, max_curves: int = 8) -> Path:
     outdir = Path(outdir)
+    given = bool(names)
     names = names or [n for n in fields.names(outdir) if not n.startswith("nu_")]
-    if fields.read(outdir, names[0])[1].ndim == 2:
+    x = fields.read(outdir, names[0])[1]
+    if x.ndim == 2 and x.shape[1] == 3:      # a box: the isosurface of phi_g (or the first field asked)
+        return isosurface3d(outdir, names[0] if given else "phi_g", times=times)
+    if x.ndim == 2:
         return fields2d(outdir, names, times)
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.2 * len(names)), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names):
@@ -196,3 +200,151 @@ def work_precision(outdir: Path, table, times, field: str = "phi_s") -> Path:
         ax.set_title(f"t = {t:g}", fontsize=9)
         ax.legend(fontsize=7)
     return _save(fig, Path(outdir) / "work_precision.png")
+
+
+# --- isosurfaces of a 3D run (marching tetrahedra, numpy only) ---------------------------
+
+#: a hexahedron (XDMF/VTK node order: 0-1-2-3 bottom face counter-clockwise, 4-5-6-7 the top
+#: face above it) as 6 tetrahedra around its main diagonal 0-6, one per edge of the cycle
+#: 1-2-3-7-4-5 of the nodes not on that diagonal; every face is cut by the diagonal through
+#: node 0 or node 6, so neighbouring hexahedra of a structured grid share their face triangles
+HEX_TETS = np.array([[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6], [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]])
+
+#: the 6 edges of a tetrahedron as pairs of its local nodes
+TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
+
+
+def _tet_case_table() -> np.ndarray:
+    """(16, 2, 3) edges (-1: none) of the up-to-2 triangles of each above-level pattern of a tet."""
+    edge = {tuple(sorted(e)): i for i, e in enumerate(TET_EDGES.tolist())}
+    e = lambda a, b: edge[tuple(sorted((a, b)))]  # noqa: E731
+    table = -np.ones((16, 2, 3), dtype=int)
+    for code in range(16):
+        above = [i for i in range(4) if code >> i & 1]
+        below = [i for i in range(4) if not code >> i & 1]
+        if len(above) in (1, 3):     # one node apart: a triangle on its 3 edges
+            lone, rest = (above[0], below) if len(above) == 1 else (below[0], above)
+            table[code, 0] = [e(lone, r) for r in rest]
+        elif len(above) == 2:        # two and two: the quad ac-ad-bd-bc as two triangles
+            (a, b), (c, d) = above, below
+            table[code, 0] = [e(a, c), e(a, d), e(b, d)]
+            table[code, 1] = [e(a, c), e(b, d), e(b, c)]
+    return table
+
+
+TET_CASES = _tet_case_table()
+
+
+def _tetrahedra(cells: np.ndarray) -> np.ndarray:
+    """Tetrahedra (n, 4) of a tetrahedral or hexahedral (XDMF node order) mesh."""
+    if cells.shape[1] == 4:
+        return cells
+    if cells.shape[1] == 8:
+        return cells[:, HEX_TETS].reshape(-1, 4)
+    raise ValueError(f"isosurface needs tetrahedra or hexahedra, not cells of {cells.shape[1]} nodes")
+
+
+def isosurface(x, cells, values, level: float) -> np.ndarray:
+    """Triangles (n_tri, 3, 3) where the P1 field `values` (per node) equals `level`: marching
+    tetrahedra on the mesh (x (n_nodes, 3), cells (n_cells, 4 or 8)), hexahedra split by HEX_TETS.
+    A node counts as above the level if its value is > level; each crossing point is interpolated
+    linearly along its edge taken in increasing node order, so neighbouring cells give bit-identical
+    points; each triangle's normal (p1 - p0) x (p2 - p0) points towards the values above the level;
+    triangles with two coincident corners (the level at a node) are left out."""
+    x, cells, values = np.asarray(x, dtype=float), np.asarray(cells), np.asarray(values, dtype=float)
+    vc = values[cells]
+    crossed = (vc > level).any(axis=1) & ~(vc > level).all(axis=1)
+    tets = _tetrahedra(cells[crossed])
+    v = values[tets]
+    code = ((v > level) << np.arange(4)).sum(axis=1)
+    out = []
+    for slot in range(2):
+        edges = TET_CASES[code, slot]
+        sel = edges[:, 0] >= 0
+        t_sel, edges = tets[sel], edges[sel]
+        ends = np.sort(t_sel[np.arange(len(t_sel))[:, None, None], TET_EDGES[edges]], axis=-1)  # (m, 3, 2)
+        va, vb = values[ends[..., 0]], values[ends[..., 1]]
+        s = (level - va) / (vb - va)
+        p = (1 - s[..., None]) * x[ends[..., 0]] + s[..., None] * x[ends[..., 1]]   # exact at s = 0, 1
+        x_above = x[t_sel[np.arange(len(t_sel)), np.argmax(v[sel], axis=1)]]
+        normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        flip = np.einsum("ij,ij->i", normal, x_above - p[:, 0]) < 0
+        p[flip] = p[flip][:, [0, 2, 1]]
+        same = (p[:, 0] == p[:, 1]).all(1) | (p[:, 1] == p[:, 2]).all(1) | (p[:, 0] == p[:, 2]).all(1)
+        out.append(p[~same])
+    return np.concatenate(out)
+
+
+def default_level(name: str, values) -> float:
+    """0.5 for a volume fraction (name phi*) whose values at the last time straddle it,
+    else the mean of the field's min and max at the last time."""
+    lo, hi = float(np.min(values[-1])), float(np.max(values[-1]))
+    return 0.5 if name.startswith("phi") and lo < 0.5 < hi else 0.5 * (lo + hi)
+
+
+def _view_light(elev: float, azim: float) -> np.ndarray:
+    """A unit light direction from the upper left of the viewer at view angles elev, azim (degrees)."""
+    e, a = np.radians(elev), np.radians(azim)
+    eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    right = np.cross([0.0, 0.0, 1.0], eye)
+    right /= np.linalg.norm(right)
+    up = np.cross(eye, right)
+    light = eye + 0.8 * up - 0.6 * right
+    return light / np.linalg.norm(light)
+
+
+def _shade(tri: np.ndarray, light: np.ndarray, color) -> np.ndarray:
+    """RGBA per triangle: `color` scaled by an ambient term plus |normal . light|^1.5 (two-sided)."""
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    k = 0.25 + 0.75 * np.abs(n @ light) ** 1.5
+    rgba = np.tile(np.array(matplotlib.colors.to_rgba(color)), (len(tri), 1))
+    rgba[:, :3] *= k[:, None]
+    return rgba
+
+
+def _box_edges(ax, lo, hi) -> None:
+    """The 12 edges of the box [lo, hi] (3 corners each) as thin black lines."""
+    for a in range(3):
+        b, c = [i for i in range(3) if i != a]
+        for ub in (lo[b], hi[b]):
+            for uc in (lo[c], hi[c]):
+                p = np.empty((2, 3))
+                p[:, a], p[:, b], p[:, c] = (lo[a], hi[a]), ub, uc
+                ax.plot(p[:, 0], p[:, 1], p[:, 2], color="k", lw=0.6)
+
+
+def isosurface3d(outdir, name: str = "phi_g", level: float | None = None, times=None,
+                 max_frames: int = 3) -> Path:
+    """A 3D run's isosurface value(name) = level at up to max_frames output times (one panel
+    each, picked as in fields2d); level defaults to default_level; writes <name>_isosurface.png."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    outdir = Path(outdir)
+    t, x, v, cells = fields.read(outdir, name, with_cells=True)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"isosurface3d needs a 3D run; {outdir} has {1 if x.ndim == 1 else x.shape[1]}D fields")
+    level = default_level(name, v) if level is None else float(level)
+    idx = np.unique(np.linspace(0, len(t) - 1, min(max_frames, len(t))).round().astype(int)) \
+        if times is None else [int(np.argmin(abs(t - s))) for s in times]
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    elev, azim = 25.0, -55.0
+    light = _view_light(elev, azim)
+    color = "tab:red" if name == "phi_g" else "tab:blue"
+    fig = plt.figure(figsize=(4.2 * len(idx), 4.4))
+    for j, i in enumerate(idx):
+        ax = fig.add_subplot(1, len(idx), j + 1, projection="3d")
+        tri = isosurface(x, cells, v[i], level)
+        if len(tri):
+            rgba = _shade(tri, light, color)
+            ax.add_collection3d(Poly3DCollection(tri, facecolors=rgba, edgecolors=rgba, linewidths=0.3))
+        _box_edges(ax, lo, hi)
+        ax.set_xlim(lo[0], hi[0]), ax.set_ylim(lo[1], hi[1]), ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(hi - lo)
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_xlabel("x", labelpad=-8), ax.set_ylabel("y", labelpad=-8), ax.set_zlabel("z", labelpad=-8)
+        ax.tick_params(labelsize=6, pad=0)
+        ax.set_title(f"{LABELS.get(name, name)} = {level:.3g}, t = {t[i]:.3g}"
+                     + ("" if len(tri) else "\n(the field does not cross this level)"), fontsize=9)
+    s = records.read_summary(outdir)
+    fig.suptitle(f"{s['scene'] if s else ''} ({outdir.name})", fontsize=10)
+    return _save(fig, outdir / f"{name}_isosurface.png")

@@ -47,7 +47,7 @@ import dataclasses
 import numpy as np
 import ufl
 
-from analysis.snapshot import extrema, regions
+from analysis.snapshot import extrema, nearest_neighbour_distances, region_shapes, regions
 from forms import energy, eulerian
 from forms.gradient_flow import darcy_fluxes, exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
@@ -129,7 +129,11 @@ def initial(p, init, eta):
 def metrics(snap, scene):
     """Cavities: the connected regions with phi_s < threshold (periodic images joined), their
     number, areas (node count times the node area of the uniform grid) and equivalent radii;
-    the packing (median phi_s outside them); extrema."""
+    the packing (median phi_s outside them); extrema. In 2D/3D also their shapes and arrangement
+    (analysis.snapshot.region_shapes): per cavity the centroid and aspect ratio (None for a cavity
+    spanning the periodic box), the number spanning it, and over the others the mean aspect
+    ratio, circularity and nearest-neighbour centroid distance (minimum image; one cavity: the
+    box length); 0.0 for a mean over no cavities."""
     phi_s = snap.values["phi_s"]
     cav = phi_s < scene.metrics["threshold"]
     regs = regions(snap, cav)
@@ -148,6 +152,18 @@ def metrics(snap, scene):
            "cavity_area_mean": float(np.mean(areas)) if areas else 0.0,
            "cavity_radius_mean": float(np.mean(radius)) if radius else 0.0,
            "packing_phi_s": float(np.median(packing)) if packing.size else float("nan")}
+    if dim >= 2:                 # plain floats, ints and lists (summary.json)
+        shapes = region_shapes(snap, regs)
+        whole = [s for s in shapes if not s["spanning"]]
+        nn = nearest_neighbour_distances([s["centroid"] for s in whole], snap.domain, snap.periodic)
+        nn = nn[np.isfinite(nn)]
+        out.update({
+            "cavity_aspect_mean": float(np.mean([s["aspect"] for s in whole])) if whole else 0.0,
+            "cavity_circularity_mean": float(np.mean([s["circularity"] for s in whole])) if whole else 0.0,
+            "cavity_spacing_mean": float(np.mean(nn)) if nn.size else 0.0,
+            "cavity_spanning": len(shapes) - len(whole),
+            "cavity_centroids": [None if s["spanning"] else [float(c) for c in s["centroid"]] for s in shapes],
+            "cavity_aspects": [None if s["spanning"] else float(s["aspect"]) for s in shapes]})
     out.update(extrema(snap, ("phi_g", "phi_s", "d", "J")))
     return out
 
@@ -161,7 +177,7 @@ MODEL = Model(
     terms=("mix", "elastic", "damage", "interface"), parameters=PARAMETERS,
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3), periodic_only=True,
     splits={"mech": ("u_s",), "transport": ("phi_g", "phi", "nu_g", "nu_l", "mu_l", "d")},
-    columns=("cavities", "cavity_radius_mean", "packing_phi_s", "phi_g_max", "d_max"),
+    columns=("cavities", "cavity_radius_mean", "cavity_spacing_mean", "packing_phi_s", "phi_g_max", "d_max"),
     elements={"u_s": ("vector", 1), "phi_g": ("scalar", 1), "phi": ("scalar", 1), "nu_g": ("scalar", 1),
               "nu_l": ("scalar", 1), "d": ("scalar", 1)},
     pinned=("u_s", "mu_l"), undrained_start=True, safe_step=True, consistent_degree=2)
