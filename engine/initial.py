@@ -55,6 +55,10 @@ def _draw(initial: dict, n_axes: int, comm, periodic):
     return comm.bcast(data, root=0)
 
 
+#: points per chunk of the sum of modes
+CHUNK = 4096
+
+
 def perturbation(initial: dict, box, comm=MPI.COMM_WORLD, periodic=(True,)):
     """eta(x) (numpy-vectorised, x of shape (3, n)) for the scene's [initial] table on the
     domain box [[lo, hi], ...]."""
@@ -99,9 +103,15 @@ def perturbation(initial: dict, box, comm=MPI.COMM_WORLD, periodic=(True,)):
     L = np.array([hi - lo for lo, hi in sub])
     lo = np.array([lo for lo, _ in sub])
 
-    def raw(pts):
-        return (np.cos(2 * np.pi * ((pts - lo) / L) @ ks.T + ph) * a_k).sum(axis=1)
-    fine = np.stack(np.meshgrid(*[np.linspace(l, h, 129) for l, h in sub], indexing="ij"), -1).reshape(-1, len(axes))
+    def raw(pts):      # in chunks: a (points x modes) array of a 3D box would not fit in memory
+        out = np.empty(pts.shape[0])
+        for i in range(0, pts.shape[0], CHUNK):
+            out[i:i + CHUNK] = (np.cos(2 * np.pi * ((pts[i:i + CHUNK] - lo) / L) @ ks.T + ph) * a_k).sum(axis=1)
+        return out
+    # the maximum sampled on a fine grid: 129 points per direction in a plane; in a box 12 per
+    # shortest wavelength (129^3 points x 1098 modes is 2.3e9 cosines)
+    n_fine = 129 if len(axes) <= 2 else 12 * int(np.abs(ks).max()) + 1
+    fine = np.stack(np.meshgrid(*[np.linspace(l, h, n_fine) for l, h in sub], indexing="ij"), -1).reshape(-1, len(axes))
     scale = np.max(np.abs(raw(fine))) or 1.0    # every mode has zero mean
     return lambda x: amp * raw(x[axes].T) / scale
 

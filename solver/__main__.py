@@ -151,8 +151,9 @@ def _parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("study", help="studies: cavity-size, pfhub",
                         description="cavity-size: for each D an ensemble of seeded cavity runs (one per rank at "
-                                    "a time, resumable), their final cavity count, width and spacing against "
-                                    "the LSA's pi/k*; writes cavity_size.csv/.json/.png. pfhub: PFHub benchmark "
+                                    "a time, resumable), their cavity count, width and spacing at formation and at "
+                                    "the end (2D/3D: equivalent diameter, nearest-neighbour spacing, aspect ratio, "
+                                    "circularity; --scene cavity-2d) against the LSA's pi/k*; writes cavity_size.csv/.json/.png. pfhub: PFHub benchmark "
                                     "1a/1b at --cells meshes and --tols time tolerances to --t-end, the free "
                                     "energy at t = 1e2 ... against the uploads of other codes; writes "
                                     "pfhub_<variant>.csv/.json/.png.")
@@ -165,6 +166,8 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--t-end", type=float, default=1e3, help="pfhub: end time of every member")
     st.add_argument("--D", type=float, nargs="+", default=[1.1, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0])
     st.add_argument("--members", type=int, default=50, help="seeds per D (default 50, as in the paper)")
+    st.add_argument("--scene", choices=["cavity", "cavity-2d", "cavity-3d"], default="cavity",
+                    help="cavity-size: the cavity scene of the ensemble (default: the 1D cavity)")
     _set_of_runs_options(st, "output/cavity-size")
 
     be = sub.add_parser("bench", help="benchmarks: accuracy (work-precision), extremes (stability suite)",
@@ -298,8 +301,9 @@ def main(argv=None) -> int:
                                 lambda: pfhub.study(args.variant, args.cells, args.tols, args.t_end, args.set,
                                                     args.output, args.ranks_per_run, args.quiet))
         if args.command == "study":
-            return checked_then(lambda: scenes.load("cavity", args.set), lambda: studies.cavity_size(
-                args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet))
+            return checked_then(lambda: scenes.load(args.scene, args.set), lambda: studies.cavity_size(
+                args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet,
+                scene_name=args.scene))
         return checked_then(lambda: studies.load_sweep(args.sweep, args.set), lambda: studies.sweep(
             args.sweep, args.set, args.output, args.ranks_per_run, args.quiet))
 

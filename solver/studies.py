@@ -144,54 +144,108 @@ def sweep(name: str, overrides: list[str], outdir: Path | None, ranks_per_run: i
     return 0 if ok else 1
 
 
+def _formation(output: str) -> dict:
+    """The metrics at the first output time with a cavity ({} if none formed)."""
+    s = records.read_summary(Path(output)) or {}
+    return next((m for m in s.get("metrics") or [] if m.get("cavities", 0) > 0), {})
+
+
+def _size_keys(dim: int) -> tuple[str, float]:
+    """(metric, factor) of a cavity's width: the 1D width, in 2D/3D the equivalent diameter."""
+    return ("cavity_width_mean", 1.0) if dim == 1 else ("cavity_radius_mean", 2.0)
+
+
+def _stats(ms, key: str, factor: float = 1.0, only_with_cavities: bool = True) -> tuple[float, float]:
+    """(mean, standard deviation) of factor * m[key] over the metrics ms (those with cavities)."""
+    import numpy as np
+    v = np.array([factor * m.get(key, 0.0) for m in ms if m.get("cavities", 0) > 0 or not only_with_cavities],
+                 dtype=float)
+    return (float(v.mean()), float(v.std())) if v.size else (0.0, 0.0)
+
+
+def lsa_of_scene(sc, D: float):
+    """The LSA of the scene's base state at D: in 2D/3D of a plane wave along x, uniaxial with the
+    base state's lateral stretch lambda_lat in each of the other directions (forms.uniaxial)."""
+    from analysis import lsa
+    from engine import mesh as meshes
+    params = dict(sc.parameters, D=D)
+    dim = meshes.dim(sc.mesh)
+    if dim > 1:
+        params["lateral_dims"] = dim - 1
+    return lsa.derived(params, sc.energy_terms, sc.potentials)
+
+
 def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
-                quiet: bool, comm=MPI.COMM_WORLD) -> int:
-    """Section "Characteristic Cavity Size": for each D an ensemble of seeded cavity runs;
-    final cavity count, mean width and mean spacing, aggregated, against the LSA's pi/k*."""
+                quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity") -> int:
+    """Section "Characteristic Cavity Size": for each D an ensemble of seeded runs of the cavity
+    scene `scene_name` (cavity, cavity-2d, cavity-3d); cavity count, width (in 2D/3D the
+    equivalent diameter) and spacing (in 2D/3D the mean nearest-neighbour distance of the
+    centroids) at formation (the first output with a cavity) and at the final time, in 2D/3D the
+    aspect ratio and circularity, aggregated, against the LSA's pi/k*."""
     import numpy as np
 
-    from analysis import lsa
-    outdir = Path(outdir or Path("output") / "cavity-size")
+    from engine import mesh as meshes
+    outdir = Path(outdir or Path("output") / ("cavity-size" if scene_name == "cavity" else f"cavity-size-{scene_name}"))
     members = []
     for D in D_list:
         for seed in range(1, n_members + 1):
-            sc = scenes.load("cavity", list(overrides) + [f"D={D}", f"initial.seed={seed}"])
+            sc = scenes.load(scene_name, list(overrides) + [f"D={D}", f"initial.seed={seed}"])
             members.append((f"D={D:g}/seed={seed:03d}", sc))
     rows = run_members(members, outdir, ranks_per_run, comm, quiet)
     code = 0 if all(r["status"] == "completed" for r in rows) else 1
     if comm.rank != 0:
         return code
+    base = members[0][1]
+    dim = meshes.dim(base.mesh)
+    size_key, factor = _size_keys(dim)
     table = []
     for D in D_list:
-        ms = [r["metrics"] for r in rows if r["member"].startswith(f"D={D:g}/") and r["status"] == "completed"]
+        done = [r for r in rows if r["member"].startswith(f"D={D:g}/") and r["status"] == "completed"]
+        ms = [r["metrics"] for r in done]
+        formed = [_formation(r["output"]) for r in done]
         n = np.array([m.get("cavities", 0) for m in ms], dtype=float)
-        w = np.array([m.get("cavity_width_mean", 0.0) for m in ms if m.get("cavities", 0) > 0])
-        sp = np.array([m.get("cavity_spacing_mean", 0.0) for m in ms if m.get("cavities", 0) > 0])
-        base = members[0][1]
-        r = lsa.derived(dict(base.parameters, D=D), base.energy_terms, base.potentials)
-        table.append({"D": D, "members": len(ms), "cavities_mean": n.mean() if n.size else float("nan"),
-                      "cavities_std": n.std() if n.size else float("nan"),
-                      "width_mean": w.mean() if w.size else 0.0, "width_std": w.std() if w.size else 0.0,
-                      "spacing_mean": sp.mean() if sp.size else 0.0, "spacing_std": sp.std() if sp.size else 0.0,
-                      "lsa_pi_over_kstar": r.cavity_size_estimate or 0.0,
-                      "lsa_wavelength": (2 * np.pi / r.k_star) if not r.stable else 0.0})
+        r = lsa_of_scene(base, D)
+        row = {"D": D, "members": len(ms), "cavities_mean": n.mean() if n.size else float("nan"),
+               "cavities_std": n.std() if n.size else float("nan")}
+        for key, (metric, f) in {"width": (size_key, factor), "spacing": ("cavity_spacing_mean", 1.0)}.items():
+            row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, metric, f)
+        if dim > 1:
+            for key in ("aspect", "circularity"):
+                row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, f"cavity_{key}_mean")
+        formed = [m for m in formed if m]
+        row["formed"] = len(formed)
+        row["formation_t_mean"] = _stats(formed, "t")[0]
+        row["formation_cavities_mean"] = _stats(formed, "cavities")[0]
+        for key, (metric, f) in {"width": (size_key, factor), "spacing": ("cavity_spacing_mean", 1.0)}.items():
+            row[f"formation_{key}_mean"], row[f"formation_{key}_std"] = _stats(formed, metric, f)
+        row.update({"lsa_pi_over_kstar": r.cavity_size_estimate or 0.0,
+                    "lsa_wavelength": (2 * np.pi / r.k_star) if not r.stable else 0.0})
+        table.append(row)
     outdir.mkdir(parents=True, exist_ok=True)
     with open(outdir / "cavity_size.csv", "w", newline="") as f:
         wtr = csv.DictWriter(f, fieldnames=list(table[0]))
         wtr.writeheader()
         wtr.writerows(table)
+    width = "the mean width of the regions phi_s < 0.05" if dim == 1 else \
+        "twice the mean equivalent radius of the regions phi_s < 0.05 (the equivalent diameter)"
+    spacing = "the mean distance between successive cavities" if dim == 1 else \
+        "the mean nearest-neighbour distance of the cavities' centroids (minimum image; one cavity: the box length)"
     (outdir / "cavity_size.json").write_text(json.dumps({
-        "note": "lsa_pi_over_kstar = pi/k* is half the fastest-growing wavelength: it compares with half "
-                "the mean spacing of the cavities as they form; width_mean is the mean width of the "
-                "regions phi_s < 0.05 at the final time", "table": table, "members": rows}, indent=1))
+        "scene": scene_name,
+        "note": f"lsa_pi_over_kstar = pi/k* is half the fastest-growing wavelength: it compares with half "
+                f"the mean spacing of the cavities as they form (formation_*: the first output with a cavity); "
+                f"width is {width}; spacing is {spacing}; unprefixed: at the final time",
+        "table": table, "members": rows}, indent=1))
     from solver import plot
     png = plot.cavity_size(outdir, table)
     if not quiet:
-        print("pi/k* (LSA) is half the fastest-growing wavelength; compare with half the mean spacing")
-        print(f"{'D':>5s} {'n':>4s} {'cavities':>14s} {'width':>16s} {'spacing/2':>16s} {'pi/k*':>8s}")
+        print(f"{scene_name}: pi/k* (LSA) is half the fastest-growing wavelength; compare with half the spacing")
+        print(f"{'D':>5s} {'n':>4s} {'cavities':>14s} {'width':>16s} {'spacing/2':>16s} {'pi/k*':>8s}"
+              + ("  aspect  circ." if dim > 1 else ""))
         for t in table:
             print(f"{t['D']:5g} {t['members']:4d} {t['cavities_mean']:6.2f} ± {t['cavities_std']:5.2f} "
                   f"{t['width_mean']:7.4f} ± {t['width_std']:6.4f} {t['spacing_mean'] / 2:7.4f} ± "
-                  f"{t['spacing_std'] / 2:6.4f} {t['lsa_pi_over_kstar']:8.4f}")
+                  f"{t['spacing_std'] / 2:6.4f} {t['lsa_pi_over_kstar']:8.4f}"
+                  + (f"  {t['aspect_mean']:6.3f}  {t['circularity_mean']:5.3f}" if dim > 1 else ""))
         print(f"{outdir / 'cavity_size.csv'}\n{png}")
     return code

@@ -45,3 +45,29 @@ def test_partition_independent_initial_condition():
     np.testing.assert_array_equal(at(x), ref)
     assert np.max(np.abs(at(np.linspace(0, 1, 5001)))) <= sc.initial["amplitude"] * (1 + 1e-12)
     assert abs(at(0.0) - at(1.0))[0] < 1e-15  # periodic
+
+
+def test_fourier_perturbation_in_a_box_is_bounded_in_memory():
+    """cavity-3d's seeded modes (6 per axis: 1098 wave vectors) in a cube: the amplitude is
+    normalised without a (points x modes) array of the whole sample (it was 2.1e6 x 1098, 17.6
+    GiB: the first 3D run was killed), eta is periodic, and its maximum on an independent sample
+    is the amplitude to the 12-points-per-wavelength sampling (within 5 %)."""
+    import tracemalloc
+
+    from engine.initial import perturbation
+    sc = scene.load("cavity-3d")
+    box = sc.mesh["domain"]
+    tracemalloc.start()
+    eta = perturbation(sc.initial, box, MPI.COMM_WORLD, [True, True, True])
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 400 * 2 ** 20, peak
+    L = box[0][1] - box[0][0]
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, L, (3, 20000))
+    amp = sc.initial["amplitude"]
+    v = eta(x)
+    assert np.max(np.abs(v)) <= amp * 1.05 and np.max(np.abs(v)) > 0.5 * amp
+    shifted = x.copy()
+    shifted[1] += L
+    np.testing.assert_allclose(eta(shifted), v, atol=1e-12 * amp)

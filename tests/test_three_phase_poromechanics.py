@@ -114,9 +114,9 @@ def test_strip_equals_the_1d_cavity_scene(strip_runs, run):
         assert abs(s2["conserved"]["relative_drift"][k]) < 1e-10
 
 
-def mode_growth(sets, n, axis=0):
+def mode_growth(sets, n, axis=0, name="cavity-2d"):
     """(measured growth rate, LSA s(k)) of a small Fourier mode of wave number 2 pi n along
-    `axis` of cavity-2d with `sets` (a unit length along that axis): the LSA's eigenvector in
+    `axis` of scene `name` with `sets` (a unit length along that axis): the LSA's eigenvector in
     (phi_g, phi_l), the skeleton carrying phi's part (phi - phi_b = (1 - phi0) du_axis/dx_axis),
     the rate over [T/2, T] after the start-up transient, T = 2/|s|."""
     import dolfinx
@@ -125,7 +125,7 @@ def mode_growth(sets, n, axis=0):
     from engine import stepping
     from engine.initial import interpolate_fields
     from engine.problem import build
-    sc = scene.load("cavity-2d", sets + ["initial.amplitude=0.0", "solver.rtol=1e-10", "solver.atol=1e-10",
+    sc = scene.load(name, sets + ["initial.amplitude=0.0", "solver.rtol=1e-10", "solver.atol=1e-10",
                                          "eta_s=0"])     # the LSA's model: no skeleton viscosity
     p = sc.parameters
     dim = len(sc.mesh["cells"]) if isinstance(sc.mesh["cells"], list) else 1
@@ -260,6 +260,36 @@ def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
     unbroken run does, to the time tolerance (the restart begins a new BDF history; measured
     8.5e-5 in phi_g, whose change is 1.2e-2, at time tolerance 1e-5)."""
     kill9_restart_on_one_rank(BOX, tmp_path / "killed", box_runs / "r1", ("phi_g", "X_0"), 3e-4)
+
+
+#: cavity-3d on 4 x 4 x 4 Q2 cells (Q3 on so small a periodic box couples nearly every node with
+#: every other: 1.4e8 nonzeros); Q2 warns (not consistent below degree 2), the code path is the same
+BOX3D = ["cavity-3d", "--set", "mesh.cells=[4, 4, 4]", "--set", "mesh.degree=1", "--set", "time.t_end=4e-5",
+         "--set", "time.output_times=[2e-5, 4e-5]", "--set", "solver.rtol=1e-5", "--set", "solver.atol=1e-5",
+         "--quiet"]
+
+
+@serial_only
+def test_box_3d_conserves_and_descends(tmp_path):
+    """cavity-3d in a periodic box (the 3D split of the principal values, the isotropic base state
+    with three equal stretches, the periodic map in three directions, the undrained start): gas
+    and solid conserved, the free energy falls in every step, the fractions stay positive, the
+    skeleton moves. Measured (to 1e-4): 27 steps, gas 6e-16, solid 5.7e-11; 1.2 s per Jacobian
+    (64 cells: the 3D kernel costs ~18 ms per Q2 cell)."""
+    from conftest import run_cli
+    from engine import fields
+    run_cli("run", *BOX3D, "--output", str(tmp_path / "box3d"))
+    s = summary(tmp_path / "box3d")
+    assert s["status"] == "completed", s["reason"]
+    for k in ("gas", "solid"):
+        assert abs(s["conserved"]["relative_drift"][k]) < 1e-10
+    E = np.array([e for _, e in s["free_energy"]])
+    assert E[-1] < E[0] and np.all(np.diff(E) <= 1e-4 * np.abs(E).max())
+    assert min(s["bounds_min"][k] for k in ("phi_g", "phi_l", "phi_s")) > 0.1
+    t, x, X = fields.read(tmp_path / "box3d", "X_2")
+    assert x.shape[1] == 3
+    moved = np.abs(X[-1] - X[0]).max()            # the skeleton's reference coordinates at fixed nodes
+    assert moved > 1e-6, moved
 
 
 @pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: an energy evaluation")

@@ -1,0 +1,64 @@
+"""python -m solver study cavity-size: the ensemble table against its members' own summaries
+(formation = the first output with a cavity, the final metrics, means over the members with
+cavities), and against the LSA of the scene's base state (in 2D: the plane wave uniaxial with
+the lateral stretch lambda_lat, not the 1D relation)."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli, serial_only, summary
+
+pytestmark = serial_only
+
+
+def _members(study, D):
+    return [m for m in study["members"] if m["member"].startswith(f"D={D:g}/")]
+
+
+def test_cavity_size_study_1d_aggregates_its_members(tmp_path):
+    """The 1D cavity scene at D = 0.5 (no cavities) and 2 (cavities by t = 2e-3), two seeds each,
+    on 2 ranks (one member per rank at a time)."""
+    out = tmp_path / "study"
+    run_cli("study", "cavity-size", "--D", "0.5", "2", "--members", "2", "--set", "time.t_end=0.002",
+            "--set", "time.output_times=[0.0005, 0.001, 0.0015, 0.002]", "--output", str(out), "--quiet", ranks=2)
+    study = json.loads((out / "cavity_size.json").read_text())
+    assert study["scene"] == "cavity"
+    rows = {r["D"]: r for r in study["table"]}
+    assert rows[0.5]["cavities_mean"] == 0 and rows[0.5]["formed"] == 0 and rows[0.5]["width_mean"] == 0
+    row = rows[2.0]
+    finals, formed = [], []
+    for m in _members(study, 2.0):
+        s = summary(m["output"])
+        assert s["status"] == "completed"
+        finals.append(s["metrics"][-1])
+        first = [e for e in s["metrics"] if e["cavities"] > 0]
+        formed.append(first[0])
+    assert row["members"] == 2 and row["formed"] == 2
+    assert row["cavities_mean"] == pytest.approx(np.mean([f["cavities"] for f in finals]))
+    assert row["width_mean"] == pytest.approx(np.mean([f["cavity_width_mean"] for f in finals]))
+    assert row["formation_t_mean"] == pytest.approx(np.mean([f["t"] for f in formed]))
+    assert row["formation_t_mean"] < 0.002 and row["cavities_mean"] > 2
+    assert row["formation_cavities_mean"] == pytest.approx(np.mean([f["cavities"] for f in formed]))
+    assert row["lsa_pi_over_kstar"] == pytest.approx(0.05268, rel=1e-3)      # docs/figures/cavity_size.csv
+    assert (out / "cavity_size.png").is_file() and (out / "cavity_size.csv").is_file()
+
+
+def test_cavity_size_study_2d_uses_the_plane_base_state(tmp_path):
+    """cavity-2d on an 8 x 8 box to t = 1e-4 (no cavity yet): the table has the 2D columns, and
+    pi/k* is the LSA of the plane wave on the isotropic base state (one lateral stretch 0.98058),
+    not the 1D scene's (0.05268)."""
+    from analysis import lsa
+    from engine import scene
+    out = tmp_path / "study2d"
+    run_cli("study", "cavity-size", "--scene", "cavity-2d", "--D", "2", "--members", "1",
+            "--set", "mesh.cells=[8, 8]", "--set", "time.t_end=1e-4", "--set", "time.output_times=[1e-4]",
+            "--output", str(out), "--quiet")
+    study = json.loads((out / "cavity_size.json").read_text())
+    row = study["table"][0]
+    assert study["scene"] == "cavity-2d" and row["members"] == 1
+    assert {"aspect_mean", "circularity_mean", "formation_spacing_mean"} <= set(row)
+    p = scene.load("cavity-2d").parameters
+    expected = lsa.derived({**p, "lateral_dims": 1}, scene.load("cavity-2d").energy_terms).cavity_size_estimate
+    assert row["lsa_pi_over_kstar"] == pytest.approx(expected, rel=1e-9)
+    assert abs(row["lsa_pi_over_kstar"] / 0.05268 - 1) > 0.01
