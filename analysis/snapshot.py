@@ -177,6 +177,9 @@ def region_shapes(snap: Snapshot, regs) -> list[dict]:
                    positions plus h_a^2/12 on the diagonal, i.e. the second moment of the union of
                    the nodes' cells (a one-node region: a cell, not a point)
       aspect       sqrt(lambda_max / lambda_min): 1 for a disc or sphere, a/b for an ellipse
+      thickness    2 sqrt((dim + 2) lambda_min): the smallest diameter of the ellipse (ellipsoid)
+                   with the same second moments (its semi-axes are sqrt((dim + 2) lambda_i)): the
+                   width of a band-like cavity across it, comparable with a 1D cavity's width
       circularity  the moment compactness: size over that of the ellipse (ellipsoid) with the same
                    second moments. A filled ellipse of semi-axes a, b has C eigenvalues a^2/4,
                    b^2/4, so area pi a b = 4 pi sqrt(det C); a filled ellipsoid has a^2/5, b^2/5,
@@ -216,14 +219,15 @@ def region_shapes(snap: Snapshot, regs) -> list[dict]:
         nan = np.full(dim, np.nan)
         shape = {"size": r.size * cell, "nodes": int(r.size), "spanning": bool(wraps.any()),
                  "wraps": [bool(w) for w in wraps], "centroid": nan, "eigenvalues": nan,
-                 "aspect": float("nan"), "circularity": float("nan")}
+                 "aspect": float("nan"), "circularity": float("nan"), "thickness": float("nan")}
         if not shape["spanning"]:
             c = z.mean(axis=0)
             C = (z - c).T @ (z - c) / r.size + np.diag(h ** 2 / 12)
             lam = np.linalg.eigvalsh(C)
             shape.update(centroid=np.where(per, lo + np.mod(c - lo, L), c), eigenvalues=lam,
                 aspect=float(np.sqrt(lam[-1] / lam[0])),
-                circularity=float(shape["size"] / (const * np.sqrt(np.prod(lam)))))
+                circularity=float(shape["size"] / (const * np.sqrt(np.prod(lam)))),
+                thickness=float(2 * np.sqrt((dim + 2) * lam[0])))
         out.append(shape)
     return out
 

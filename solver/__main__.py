@@ -168,6 +168,8 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--members", type=int, default=50, help="seeds per D (default 50, as in the paper)")
     st.add_argument("--scene", choices=["cavity", "cavity-2d", "cavity-3d"], default="cavity",
                     help="cavity-size: the cavity scene of the ensemble (default: the 1D cavity)")
+    st.add_argument("--keep-failed", action="store_true",
+                    help="cavity-size: do not run again the members that failed before (they are counted as failed)")
     _set_of_runs_options(st, "output/cavity-size")
 
     be = sub.add_parser("bench", help="benchmarks: accuracy (work-precision), extremes (stability suite)",
@@ -303,7 +305,7 @@ def main(argv=None) -> int:
         if args.command == "study":
             return checked_then(lambda: scenes.load(args.scene, args.set), lambda: studies.cavity_size(
                 args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet,
-                scene_name=args.scene))
+                scene_name=args.scene, keep_failed=args.keep_failed))
         return checked_then(lambda: studies.load_sweep(args.sweep, args.set), lambda: studies.sweep(
             args.sweep, args.set, args.output, args.ranks_per_run, args.quiet))
 

@@ -156,10 +156,10 @@ def _size_keys(dim: int) -> tuple[str, float]:
 
 
 def _stats(ms, key: str, factor: float = 1.0, only_with_cavities: bool = True) -> tuple[float, float]:
-    """(mean, standard deviation) of factor * m[key] over the metrics ms (those with cavities)."""
+    """(mean, standard deviation) of factor * m[key] over the metrics ms that have it (and a cavity)."""
     import numpy as np
-    v = np.array([factor * m.get(key, 0.0) for m in ms if m.get("cavities", 0) > 0 or not only_with_cavities],
-                 dtype=float)
+    v = np.array([factor * m[key] for m in ms if m.get(key) is not None
+                  and (m.get("cavities", 0) > 0 or not only_with_cavities)], dtype=float)
     return (float(v.mean()), float(v.std())) if v.size else (0.0, 0.0)
 
 
@@ -176,12 +176,13 @@ def lsa_of_scene(sc, D: float):
 
 
 def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
-                quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity") -> int:
+                quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity", keep_failed: bool = False) -> int:
     """Section "Characteristic Cavity Size": for each D an ensemble of seeded runs of the cavity
     scene `scene_name` (cavity, cavity-2d, cavity-3d); cavity count, width (in 2D/3D the
     equivalent diameter) and spacing (in 2D/3D the mean nearest-neighbour distance of the
     centroids) at formation (the first output with a cavity) and at the final time, in 2D/3D the
-    aspect ratio and circularity, aggregated, against the LSA's pi/k*."""
+    aspect ratio and circularity, aggregated over the completed members (the failed ones counted:
+    keep_failed does not run them again), against the LSA's pi/k*."""
     import numpy as np
 
     from engine import mesh as meshes
@@ -191,7 +192,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         for seed in range(1, n_members + 1):
             sc = scenes.load(scene_name, list(overrides) + [f"D={D}", f"initial.seed={seed}"])
             members.append((f"D={D:g}/seed={seed:03d}", sc))
-    rows = run_members(members, outdir, ranks_per_run, comm, quiet)
+    rows = run_members(members, outdir, ranks_per_run, comm, quiet, keep_failed=keep_failed)
     code = 0 if all(r["status"] == "completed" for r in rows) else 1
     if comm.rank != 0:
         return code
@@ -205,12 +206,13 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         formed = [_formation(r["output"]) for r in done]
         n = np.array([m.get("cavities", 0) for m in ms], dtype=float)
         r = lsa_of_scene(base, D)
-        row = {"D": D, "members": len(ms), "cavities_mean": n.mean() if n.size else float("nan"),
+        failed = sum(1 for r in rows if r["member"].startswith(f"D={D:g}/") and r["status"] != "completed")
+        row = {"D": D, "members": len(ms), "failed": failed, "cavities_mean": n.mean() if n.size else float("nan"),
                "cavities_std": n.std() if n.size else float("nan")}
         for key, (metric, f) in {"width": (size_key, factor), "spacing": ("cavity_spacing_mean", 1.0)}.items():
             row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, metric, f)
         if dim > 1:
-            for key in ("aspect", "circularity"):
+            for key in ("aspect", "circularity", "thickness"):
                 row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, f"cavity_{key}_mean")
         formed = [m for m in formed if m]
         row["formed"] = len(formed)
@@ -241,11 +243,12 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     if not quiet:
         print(f"{scene_name}: pi/k* (LSA) is half the fastest-growing wavelength; compare with half the spacing")
         print(f"{'D':>5s} {'n':>4s} {'cavities':>14s} {'width':>16s} {'spacing/2':>16s} {'pi/k*':>8s}"
-              + ("  aspect  circ." if dim > 1 else ""))
+              + ("  aspect  circ.  thickness" if dim > 1 else ""))
         for t in table:
             print(f"{t['D']:5g} {t['members']:4d} {t['cavities_mean']:6.2f} ± {t['cavities_std']:5.2f} "
                   f"{t['width_mean']:7.4f} ± {t['width_std']:6.4f} {t['spacing_mean'] / 2:7.4f} ± "
                   f"{t['spacing_std'] / 2:6.4f} {t['lsa_pi_over_kstar']:8.4f}"
-                  + (f"  {t['aspect_mean']:6.3f}  {t['circularity_mean']:5.3f}" if dim > 1 else ""))
+                  + (f"  {t['aspect_mean']:6.3f}  {t['circularity_mean']:5.3f}  {t['thickness_mean']:7.4f}"
+                     if dim > 1 else ""))
         print(f"{outdir / 'cavity_size.csv'}\n{png}")
     return code

@@ -61,14 +61,31 @@ def test_no_cavities_at_D05(runs):
 
 
 def test_one_rank_equals_two(runs):
-    # the step histories in the message: a difference with equal histories is a parallel bug, one
-    # with different histories an accept/reject decision that roundoff turned (seen once, session 10)
+    """1 rank = 2 ranks. With the same step history (steps, rejections, Newton iterations) the
+    fields agree to round-off (measured 3.4e-12, session 11). Round-off can turn an accept/reject
+    decision as the cavities open (seen with netlib's BLAS in session 10; with OpenBLAS every time:
+    39 against 42 rejections, the same 196 steps); then the runs differ by the time tolerance,
+    amplified where a damage front snaps across a node (d at single nodes by up to 0.89, phi_g by
+    0.024), and what must agree is the physics: the cavity count at every output, the packing (to
+    1e-5 measured) and the mean width (0.6 %), and phi_g on average (8.7e-4 measured)."""
     hist = {r: {k: summary(runs / r)[k] for k in ("steps", "rejected", "snes_failures", "newton_iterations")}
             for r in ("r1", "r2")}
+    same = hist["r1"] == hist["r2"]
+    print(hist)
     for name in ("phi_g", "phi_s", "d"):
         t1, x1, v1 = fields.read(runs / "r1", name)
         t2, x2, v2 = fields.read(runs / "r2", name)
         np.testing.assert_allclose(t1, t2, rtol=1e-12)
-        diff = np.abs(v1 - v2).max(axis=1)
-        assert diff.max() < 1e-6, (name, diff.tolist(), hist)
-    assert summary(runs / "r1")["metrics"][-1]["cavities"] == summary(runs / "r2")["metrics"][-1]["cavities"]
+        diff = np.abs(v1 - v2)
+        print(name, "max", diff.max(axis=1).tolist(), "mean", diff.mean(axis=1).tolist())
+        if same:
+            assert diff.max() < 1e-6, (name, diff.max(axis=1).tolist(), hist)
+        elif name == "phi_g":
+            assert diff.mean(axis=1).max() < 2e-3, (name, diff.mean(axis=1).tolist(), hist)
+    m1, m2 = summary(runs / "r1")["metrics"], summary(runs / "r2")["metrics"]
+    assert [m["t"] for m in m1] == [m["t"] for m in m2]
+    for a, b in zip(m1, m2):
+        assert a["cavities"] == b["cavities"], (a["t"], a["cavities"], b["cavities"], hist)
+        assert abs(a["packing_phi_s"] - b["packing_phi_s"]) < (1e-8 if same else 1e-4)
+        if a["cavities"]:
+            assert abs(a["cavity_width_mean"] / b["cavity_width_mean"] - 1) < (1e-6 if same else 0.02)

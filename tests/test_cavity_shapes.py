@@ -87,6 +87,7 @@ def test_rotated_ellipse_across_both_periodic_boundaries():
     assert s["circularity"] == pytest.approx(1.0, rel=0.03)
     assert s["size"] == pytest.approx(np.pi * a * b, rel=0.03)
     assert np.sqrt(s["eigenvalues"]) == pytest.approx([b / 2, a / 2], rel=0.03)   # a^2/4, b^2/4
+    assert s["thickness"] == pytest.approx(2 * b, rel=0.03)           # the minor diameter
 
 
 def test_disc_aspect_one():
@@ -201,6 +202,7 @@ def test_3d_rotated_ellipsoid():
     assert not s["spanning"]
     assert s["aspect"] == pytest.approx(a / c, rel=0.05)
     assert s["circularity"] == pytest.approx(1.0, rel=0.05)
+    assert s["thickness"] == pytest.approx(2 * c, rel=0.05)                # the smallest diameter
     assert s["size"] == pytest.approx(4 / 3 * np.pi * a * b * c, rel=0.05)
     assert periodic_distance(s["centroid"], centre) < 1 / 24
 

@@ -34,7 +34,7 @@ def test_cavity_size_study_1d_aggregates_its_members(tmp_path):
         finals.append(s["metrics"][-1])
         first = [e for e in s["metrics"] if e["cavities"] > 0]
         formed.append(first[0])
-    assert row["members"] == 2 and row["formed"] == 2
+    assert row["members"] == 2 and row["formed"] == 2 and row["failed"] == 0
     assert row["cavities_mean"] == pytest.approx(np.mean([f["cavities"] for f in finals]))
     assert row["width_mean"] == pytest.approx(np.mean([f["cavity_width_mean"] for f in finals]))
     assert row["formation_t_mean"] == pytest.approx(np.mean([f["t"] for f in formed]))

@@ -132,8 +132,8 @@ def metrics(snap, scene):
     the packing (median phi_s outside them); extrema. In 2D/3D also their shapes and arrangement
     (analysis.snapshot.region_shapes): per cavity the centroid and aspect ratio (None for a cavity
     spanning the periodic box), the number spanning it, and over the others the mean aspect
-    ratio, circularity and nearest-neighbour centroid distance (minimum image; one cavity: the
-    box length); 0.0 for a mean over no cavities."""
+    ratio, circularity, thickness (the minor diameter of the moment ellipse) and
+    nearest-neighbour centroid distance (minimum image; one cavity: the box length); 0.0 for a mean over no cavities."""
     phi_s = snap.values["phi_s"]
     cav = phi_s < scene.metrics["threshold"]
     regs = regions(snap, cav)
@@ -160,6 +160,7 @@ def metrics(snap, scene):
         out.update({
             "cavity_aspect_mean": float(np.mean([s["aspect"] for s in whole])) if whole else 0.0,
             "cavity_circularity_mean": float(np.mean([s["circularity"] for s in whole])) if whole else 0.0,
+            "cavity_thickness_mean": float(np.mean([s["thickness"] for s in whole])) if whole else 0.0,
             "cavity_spacing_mean": float(np.mean(nn)) if nn.size else 0.0,
             "cavity_spanning": len(shapes) - len(whole),
             "cavity_centroids": [None if s["spanning"] else [float(c) for c in s["centroid"]] for s in shapes],
