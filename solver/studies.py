@@ -205,11 +205,12 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         ms = [r["metrics"] for r in done]
         formed = [_formation(r["output"]) for r in done]
         n = np.array([m.get("cavities", 0) for m in ms], dtype=float)
-        r = lsa_of_scene(base, D)
-        failed = sum(1 for r in rows if r["member"].startswith(f"D={D:g}/") and r["status"] != "completed")
+        stability = lsa_of_scene(base, D)
+        failed = sum(1 for m in rows if m["member"].startswith(f"D={D:g}/") and m["status"] != "completed")
         row = {"D": D, "members": len(ms), "failed": failed, "cavities_mean": n.mean() if n.size else float("nan"),
                "cavities_std": n.std() if n.size else float("nan")}
-        for key, (metric, f) in {"width": (size_key, factor), "spacing": ("cavity_spacing_mean", 1.0)}.items():
+        sizes = {"width": (size_key, factor), "spacing": ("cavity_spacing_mean", 1.0)}
+        for key, (metric, f) in sizes.items():
             row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, metric, f)
         if dim > 1:
             for key in ("aspect", "circularity", "thickness"):
@@ -218,10 +219,10 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         row["formed"] = len(formed)
         row["formation_t_mean"] = _stats(formed, "t")[0]
         row["formation_cavities_mean"] = _stats(formed, "cavities")[0]
-        for key, (metric, f) in {"width": (size_key, factor), "spacing": ("cavity_spacing_mean", 1.0)}.items():
+        for key, (metric, f) in sizes.items():
             row[f"formation_{key}_mean"], row[f"formation_{key}_std"] = _stats(formed, metric, f)
-        row.update({"lsa_pi_over_kstar": r.cavity_size_estimate or 0.0,
-                    "lsa_wavelength": (2 * np.pi / r.k_star) if not r.stable else 0.0})
+        row.update({"lsa_pi_over_kstar": stability.cavity_size_estimate or 0.0,
+                    "lsa_wavelength": (2 * np.pi / stability.k_star) if not stability.stable else 0.0})
         table.append(row)
     outdir.mkdir(parents=True, exist_ok=True)
     with open(outdir / "cavity_size.csv", "w", newline="") as f:

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import (cli_runs_1_and_2_ranks, kill9_restart_on_one_rank, ranks_agree, run_scenes, serial_only,
-                      step_to, summary)
+from conftest import (cli_runs_1_and_2_ranks, kill9_restart_on_one_rank, ranks_agree, run_cli, run_scenes,
+                      serial_only, step_to, summary)
 from engine import records, scene
 
 SMOOTH = ['initial.spectrum="modes"', "initial.modes=50"]
@@ -276,7 +276,6 @@ def test_box_3d_conserves_and_descends(tmp_path):
     and solid conserved, the free energy falls in every step, the fractions stay positive, the
     skeleton moves. Measured (to 1e-4): 27 steps, gas 6e-16, solid 5.7e-11; 1.2 s per Jacobian
     (64 cells: the 3D kernel costs ~18 ms per Q2 cell)."""
-    from conftest import run_cli
     from engine import fields
     run_cli("run", *BOX3D, "--output", str(tmp_path / "box3d"))
     s = summary(tmp_path / "box3d")
