@@ -74,6 +74,8 @@ class RunState:
             out[f"{k}_assemblies"] = done[k] + self.base.get(f"{k}_assemblies", 0)
         # a factorisation per Jacobian, unless solver.jacobian keeps them (stepping.FactorReuse)
         out["factorisations"] = done.get("factorisations", done["jacobian"]) + self.base.get("factorisations", 0)
+        if "predictor_cuts" in done:       # stepping.admissible_predictor
+            out["predictor_cuts"] = done["predictor_cuts"] + self.base.get("predictor_cuts", 0)
         return out
 
 

@@ -317,10 +317,15 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     for name, expr in forms.outputs.items():
         fn = dolfinx.fem.Function(V1, name=name)
         problem.outputs[name] = (fn, dolfinx.fem.Expression(expr, V1.element.interpolation_points()))
-    # bounds at every node of the unknowns (of the highest-degree element: where the nodal rule evaluates)
+    # bounds at every node of the unknowns (of the highest-degree element: where the nodal rule
+    # evaluates), cell by cell: a discontinuous space, because a quantity of a gradient (det(I -
+    # grad u_s)) differs between the cells that share a node, and a continuous interpolant keeps
+    # one cell's value there (found: det < 0 at a node of one cell, hidden by its neighbour's
+    # positive value, made the residual NaN after the checks passed)
     top = max(degree + model.elements.get(f, ("scalar", 0))[1] for f in model.fields)
     Vk = dolfinx.fem.functionspace(mesh, basix.ufl.element("Lagrange", mesh.basix_cell(), top,
-                                                           basix.LagrangeVariant.gll_warped))
+                                                           basix.LagrangeVariant.gll_warped,
+                                                           discontinuous=True))
     for name, expr in forms.positive.items():
         fn = dolfinx.fem.Function(Vk, name=name)
         problem.positivity[name] = (fn, dolfinx.fem.Expression(expr, Vk.element.interpolation_points()))

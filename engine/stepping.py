@@ -168,6 +168,8 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         checks.append(admissible_step(problem))
     if checks:
         ts.getSNES().setLineSearchPreCheck(lambda x, y: [c(x, y) for c in checks] and None)
+    if problem.model.safe_step and problem.positivity:
+        ts.getSNES().setInitialGuess(admissible_predictor(problem, ts))
     ts.setSolution(x)
     return ts
 
@@ -273,6 +275,36 @@ def admissible_step(problem, shrink: float = 0.5, tries: int = 40):
         if lam < 1.0:
             y.scale(lam)
     return precheck
+
+
+def admissible_predictor(problem, ts, shrink: float = 0.5, tries: int = 20):
+    """SNES initial guess (called at the start of every Newton solve, on the starting vector): BDF starts Newton from the extrapolation of the last steps, which can leave
+    the domain of the logarithms where a front moves fast (det(I - grad u_s) or phi_l <= 0 at a
+    node: the first residual is NaN and the step is rejected unsolved). Such a start is pulled
+    back toward the last accepted state, x_n + lam (x_pred - x_n) with the largest admissible
+    lam = shrink^k (lam = 0: the last state itself). Counted in problem.assemblies["predictor_cuts"]."""
+    problem.assemblies.setdefault("predictor_cuts", 0)
+    trial = problem.create_vector()
+
+    def initial_guess(snes, x):
+        x_n = ts.getSolution()
+        problem.set_state(x)
+        if min((m for m, _ in bounds.minima(problem).values()), default=1.0) > 0:
+            return
+        lam = shrink
+        for _ in range(tries):
+            x.copy(trial)                      # trial = x_n + lam (x - x_n)
+            trial.axpby(1.0 - lam, lam, x_n)
+            problem.set_state(trial)
+            if min((m for m, _ in bounds.minima(problem).values()), default=1.0) > 0:
+                break
+            lam *= shrink
+        else:
+            x_n.copy(trial)
+        trial.copy(x)
+        problem.set_state(x)
+        problem.assemblies["predictor_cuts"] += 1
+    return initial_guess
 
 
 def set_fieldsplits(problem, pc) -> None:

@@ -23,7 +23,7 @@ from typing import Mapping, Sequence
 import ufl
 
 #: the energy terms a scene can select
-TERMS = ("mix", "elastic", "damage", "interface", "polynomial")
+TERMS = ("mix", "elastic", "damage", "interface", "polynomial", "floor")
 
 
 @dataclass(frozen=True)
@@ -255,6 +255,20 @@ def psi_interface(s: State, p: Mapping):
     return sum(terms) * s.J
 
 
+def psi_floor(s: State, p: Mapping):
+    """A barrier against dispersing the skeleton's last grains (not in the paper; docs/model.md
+    "The solid's floor"), times J: per unit current volume floor_scale H(x), x = phi_s_floor J/(1 - phi0)
+    = phi_s_floor / phi_s(F) where the deformation leaves less solid than phi_s_floor, 0 elsewhere;
+    H(x) = x - 1 - log x (C^1 at x = 1, ~ x for large J). Written in J, the deformation's own
+    (cell by cell at a node), not in the porosity field: the elastic energy sees each cell's F.
+    In 1D a damaged skeleton resists dilation (its energy per current volume grows like Theta J);
+    stretched in several directions it does not (it saturates), and nothing else bounds J
+    (phi_s_floor = 0: the term vanishes, the paper's model)."""
+    ratio = s.J * p["phi_s_floor"] / (1 - p["phi0"])
+    x = ufl.conditional(ufl.gt(ratio, 1), ratio, 1.0)
+    return p["floor_scale"] * (x - 1 - ufl.ln(x)) * s.J
+
+
 def psi_polynomial(s: State, p: Mapping):
     """Polynomial double-well bulk energy of one conserved fraction (PFHub benchmark 1), times J:
     rho_s (phi_g - c_alpha)^2 (c_beta - phi_g)^2."""
@@ -267,6 +281,7 @@ _TERM_FUNCTIONS = {
     "elastic": psi_elastic,
     "damage": psi_damage,
     "interface": psi_interface,
+    "floor": psi_floor,
 }
 
 

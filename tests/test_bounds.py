@@ -52,3 +52,39 @@ def test_non_finite_unknown_is_reported(problem):
     set_state(problem, bump_at(0.6, 0.275, np.nan), 0.5)
     bad, _ = bounds.violation(problem)
     assert bad is not None and "non-finite phi_g" in bad
+
+
+# -- a quantity of a gradient is checked in every cell at its own nodes ----------------------------
+
+H = 0.25      # the cell width of a 4 x 1 strip on [0, 1]
+
+
+def _slope_in(cell: int, rising: bool):
+    """u_x with du_x/dx = 0 except in cell `cell`, where it runs linearly between 0 and 1.2
+    (rising: 1.2 at the cell's right edge, else at its left edge): det(I - grad u_s) = 1 - du_x/dx
+    is -0.2 at that edge's nodes in this cell only, 1 there in the neighbour (sharing the nodes)."""
+    a, b = cell * H, (cell + 1) * H
+
+    def u(x):
+        s = np.clip((x[0] - a) / H, 0.0, 1.0)          # 0 -> 1 across the cell
+        val = 1.2 * H * (s**2 / 2 if rising else s - s**2 / 2)
+        return np.vstack([val, np.zeros_like(val)])
+    return u, (b if rising else a)
+
+
+@pytest.fixture(scope="module")
+def strip():
+    sc = scene.load("compaction-2d", ["mesh.cells=[4, 1]", "mesh.domain=[[0.0, 1.0], [0.0, 0.25]]"])
+    return build(sc, COMM)
+
+
+@pytest.mark.parametrize("cell,rising", [(1, True), (2, False)], ids=["right-edge", "left-edge"])
+def test_det_negative_at_the_nodes_of_one_cell_is_found(strip, cell, rising):
+    """A continuous interpolant of det(I - grad u_s) keeps one cell's value at a shared node, so
+    one of these two states would pass the check (found in the cavity box: the residual was NaN
+    after the admissibility checks had passed)."""
+    u, edge = _slope_in(cell, rising)
+    interpolate_fields(strip, {"u_s": u, "phi": 0.5})
+    bad, mins = bounds.violation(strip)
+    assert mins["det_F_inv"] == pytest.approx(-0.2, abs=1e-9)
+    assert bad is not None and bad.startswith("det_F_inv = ") and f"x = ({edge:.6f}" in bad, bad
