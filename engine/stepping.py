@@ -255,6 +255,11 @@ def projected_step(problem):
     return precheck
 
 
+def _lowest(problem) -> float:
+    """The smallest of the model's positive quantities over every cell's nodes (1.0 if none)."""
+    return min((m for m, _ in bounds.minima(problem).values()), default=1.0)
+
+
 def admissible_step(problem, shrink: float = 0.5, tries: int = 40):
     """Newton pre-check: shorten the whole step (its direction kept) until every positive
     quantity of the model (e.g. det(I - grad u_s), phi_l, phi_s) stays positive at the nodes
@@ -267,8 +272,7 @@ def admissible_step(problem, shrink: float = 0.5, tries: int = 40):
             x.copy(trial)
             trial.axpy(-lam, y)
             problem.set_state(trial)
-            low = min((m for m, _ in bounds.minima(problem).values()), default=1.0)
-            if low > 0:
+            if _lowest(problem) > 0:
                 break
             lam *= shrink
         problem.set_state(x)
@@ -278,9 +282,10 @@ def admissible_step(problem, shrink: float = 0.5, tries: int = 40):
 
 
 def admissible_predictor(problem, ts, shrink: float = 0.5, tries: int = 20):
-    """SNES initial guess (called at the start of every Newton solve, on the starting vector): BDF starts Newton from the extrapolation of the last steps, which can leave
-    the domain of the logarithms where a front moves fast (det(I - grad u_s) or phi_l <= 0 at a
-    node: the first residual is NaN and the step is rejected unsolved). Such a start is pulled
+    """SNES initial guess (called at the start of every Newton solve, on its starting vector).
+    BDF starts Newton from the extrapolation of the last steps, which can leave the domain of
+    the logarithms where a front moves fast (det(I - grad u_s) or phi_l <= 0 at a node: the
+    first residual is NaN and the step is rejected unsolved). Such a start is pulled
     back toward the last accepted state, x_n + lam (x_pred - x_n) with the largest admissible
     lam = shrink^k (lam = 0: the last state itself). Counted in problem.assemblies["predictor_cuts"]."""
     problem.assemblies.setdefault("predictor_cuts", 0)
@@ -289,14 +294,14 @@ def admissible_predictor(problem, ts, shrink: float = 0.5, tries: int = 20):
     def initial_guess(snes, x):
         x_n = ts.getSolution()
         problem.set_state(x)
-        if min((m for m, _ in bounds.minima(problem).values()), default=1.0) > 0:
+        if _lowest(problem) > 0:
             return
         lam = shrink
         for _ in range(tries):
             x.copy(trial)                      # trial = x_n + lam (x - x_n)
             trial.axpby(1.0 - lam, lam, x_n)
             problem.set_state(trial)
-            if min((m for m, _ in bounds.minima(problem).values()), default=1.0) > 0:
+            if _lowest(problem) > 0:
                 break
             lam *= shrink
         else:
