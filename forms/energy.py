@@ -256,8 +256,8 @@ def psi_interface(s: State, p: Mapping):
 
 
 def psi_floor(s: State, p: Mapping):
-    """A barrier against dispersing the skeleton's last grains (not in the paper; docs/model.md
-    "The solid's floor"), times J: per unit current volume floor_scale H(x), x = phi_s_floor J/(1 - phi0)
+    """A barrier against dispersing the skeleton's last grains (not in the paper; docs/model.md,
+    "Session 13: the solid's floor"), times J: per unit current volume floor_scale H(x), x = phi_s_floor J/(1 - phi0)
     = phi_s_floor / phi_s(F) where the deformation leaves less solid than phi_s_floor, 0 elsewhere;
     H(x) = x - 1 - log x (C^1 at x = 1, ~ x for large J). Written in J, the deformation's own
     (cell by cell at a node), not in the porosity field: the elastic energy sees each cell's F.
