@@ -22,6 +22,30 @@ def minima(problem) -> dict:
     return out
 
 
+def fastest(problem, x, x_prev, dt: float) -> str:
+    """The unknown that changed fastest over a step of length dt (x_prev to x, owned entries of
+    the state vectors): its field, |change|/dt and the node, as a sentence (the whole run's)."""
+    n = problem.n_owned()
+    change = np.abs(x.getArray(readonly=True)[:n] - x_prev.getArray(readonly=True)[:n])
+    best = (-1.0, "", ())
+    for i, name in enumerate(problem.model.fields):
+        dofs = problem.field_dofs(name)
+        dofs = dofs[dofs < n]
+        if not dofs.size:
+            continue
+        k = int(np.argmax(change[dofs]))
+        if change[dofs[k]] > best[0]:
+            V, parent = problem.W.sub(i).collapse()
+            parent, bs = np.asarray(parent), V.dofmap.index_map_bs
+            j = int(np.flatnonzero(parent == dofs[k])[0])
+            coords = V.tabulate_dof_coordinates()[j // bs, : V.mesh.geometry.dim]
+            best = (float(change[dofs[k]]), name, tuple(float(c) for c in coords))
+    rate, name, coords = max(problem.comm.allgather(best), key=lambda b: b[0])
+    if rate < 0:
+        return "no unknowns"
+    return f"fastest change {name} at {where(coords)} ({rate / dt:.3e} per unit time)"
+
+
 def where(coords) -> str:
     return f"x = {coords[0]:.6f}" if len(coords) == 1 else "x = (" + ", ".join(f"{c:.6f}" for c in coords) + ")"
 

@@ -79,7 +79,8 @@ class DtFloor:
         if self.count >= self.steps:
             raise RunFailure(f"time step stuck at solver.dt_min = {self.dt_min:g} for {self.steps} steps at "
                              f"t = {state.t:.6e} (step {state.ts.getStepNumber()}): the solution changes faster "
-                             f"than any step resolves; state there: "
+                             f"than any step resolves; "
+                             f"{bounds.fastest(state.problem, state.x, state.x_prev, state.t - state.t_prev)}; "
                              f"{bounds.describe(bounds.minima(state.problem))}")
         return None
 

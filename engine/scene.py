@@ -479,6 +479,9 @@ def validate(data: dict, source: str = "<dict>") -> Scene:
     for t in terms:
         if t not in TERMS:
             raise SceneError(f"energy_terms: unknown term {t!r}; known: {', '.join(TERMS)}")
+        if t not in model.terms:     # its parameters are not the model's (a KeyError in the forms)
+            raise SceneError(f"energy_terms: {t!r} is not a term of model {model.name} "
+                             f"(its terms: {', '.join(model.terms)})")
     out["energy_terms"] = terms
 
     _check_cross(out, model)

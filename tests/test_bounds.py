@@ -88,3 +88,59 @@ def test_det_negative_at_the_nodes_of_one_cell_is_found(strip, cell, rising):
     bad, mins = bounds.violation(strip)
     assert mins["det_F_inv"] == pytest.approx(-0.2, abs=1e-9)
     assert bad is not None and bad.startswith("det_F_inv = ") and f"x = ({edge:.6f}" in bad, bad
+
+
+# -- where a run that cannot step is changing: the fastest unknown ----------------------------------
+
+def _node(x0, y0, value):
+    return lambda x: np.where(np.isclose(x[0], x0, atol=1e-9) & np.isclose(x[1], y0, atol=1e-9), value, 0.0)
+
+
+def _two_states(strip):
+    """u_s moved by 1e-3 (x component, free on the rollers) at the vertex (0.5, H) only, phi by 1e-4
+    at the vertex (0.25, 0) only: a vector field's component at a known node against a smaller
+    change elsewhere."""
+    interpolate_fields(strip, {"u_s": lambda x: np.zeros((2, x.shape[1])), "phi": 0.5})
+    before = strip.create_vector(); strip.get_state(before)
+    bump = _node(0.5, H, 1e-3)
+    interpolate_fields(strip, {"u_s": lambda x: np.vstack([bump(x), np.zeros(x.shape[1])]),
+                               "phi": lambda x: 0.5 + _node(0.25, 0.0, 1e-4)(x)})
+    after = strip.create_vector(); strip.get_state(after)
+    return before, after
+
+
+def test_fastest_change_is_named_and_placed(strip):
+    before, after = _two_states(strip)
+    said = bounds.fastest(strip, after, before, 1e-2)
+    assert said.startswith("fastest change u_s at x = (0.500000, 0.250000)"), said
+    assert "(1.000e-01 per unit time)" in said, said
+    # the other way round, the change of phi is the larger one
+    interpolate_fields(strip, {"u_s": lambda x: np.zeros((2, x.shape[1])), "phi": 0.5})
+    strip.get_state(before)
+    interpolate_fields(strip, {"u_s": lambda x: np.vstack([_node(0.5, H, 1e-5)(x), np.zeros(x.shape[1])]),
+                               "phi": lambda x: 0.5 + _node(0.25, 0.0, 1e-4)(x)})
+    strip.get_state(after)
+    said = bounds.fastest(strip, after, before, 1e-2)
+    assert said.startswith("fastest change phi at x = (0.250000, 0.000000)") and "(1.000e-02 per" in said, said
+
+
+def test_dt_floor_stops_with_the_fastest_change(strip):
+    """solver.dt_min held for the guard's count of steps: RunFailure naming the step, the fastest
+    unknown and the bounds; one step longer than the floor resets the count."""
+    from types import SimpleNamespace
+    from engine.errors import RunFailure
+    from engine.guards import DtFloor
+    before, after = _two_states(strip)
+    state = SimpleNamespace(problem=strip, x=after, x_prev=before, t=1.0 + 1e-12, t_prev=1.0,
+                            ts=SimpleNamespace(getStepNumber=lambda: 7))
+    guard = DtFloor(1e-12, steps=3)
+    assert guard.check(state) is None and guard.check(state) is None
+    state.t_prev = 1.0 - 1e-9                        # a longer step: the count starts again
+    assert guard.check(state) is None
+    state.t_prev = 1.0
+    assert guard.check(state) is None and guard.check(state) is None
+    with pytest.raises(RunFailure) as err:
+        guard.check(state)
+    msg = str(err.value)
+    assert "time step stuck at solver.dt_min = 1e-12 for 3 steps" in msg and "(step 7)" in msg, msg
+    assert "fastest change u_s at x = (0.500000, 0.250000)" in msg and "min phi_s = " in msg, msg

@@ -39,6 +39,10 @@ def base():
     (lambda d: d["solver"].update(ts_type="euler-forward"), "solver.ts_type"),
     (lambda d: d["mesh"].update(periodic=False), "mesh.periodic"),
     (lambda d: d.update(model="magic"), "model"),
+    (lambda d: d.update(energy_terms=["mix", "interface", "sparkle"]), "energy_terms"),
+    # known terms but not this model's (their parameters are not its parameters)
+    (lambda d: d.update(energy_terms=["mix", "interface", "floor"]), "energy_terms"),
+    (lambda d: d.update(energy_terms=["mix", "interface", "polynomial"]), "energy_terms"),
 ])
 def test_bad_input_names_the_key(mutate, key):
     d = base()
