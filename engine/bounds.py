@@ -29,13 +29,13 @@ def fastest(problem, x, x_prev, dt: float) -> str:
     change = np.abs(x.getArray(readonly=True)[:n] - x_prev.getArray(readonly=True)[:n])
     best = (-1.0, "", ())
     for i, name in enumerate(problem.model.fields):
+        V, parent = problem.W.sub(i).collapse()        # collective: on every rank, every field
         dofs = problem.field_dofs(name)
         dofs = dofs[dofs < n]
         if not dofs.size:
             continue
         k = int(np.argmax(change[dofs]))
         if change[dofs[k]] > best[0]:
-            V, parent = problem.W.sub(i).collapse()
             parent, bs = np.asarray(parent), V.dofmap.index_map_bs
             j = int(np.flatnonzero(parent == dofs[k])[0])
             coords = V.tabulate_dof_coordinates()[j // bs, : V.mesh.geometry.dim]
