@@ -106,6 +106,28 @@ class Steady:
         return None
 
 
+class MetricReached:
+    """Stop at the first output whose metric `key` is > 0 (time.stop_when, e.g. "cavities": the
+    cavities' formation), the run completed there."""
+
+    def __init__(self, key: str, progress=None):
+        self.key, self.progress = key, progress
+
+    def start(self, state):
+        self.seen = len(state.extra.get("metrics", []))
+
+    def stop(self, state):
+        new = state.extra.get("metrics", [])[self.seen:]
+        self.seen += len(new)
+        hit = next((m for m in new if (m.get(self.key) or 0) > 0), None)
+        if hit is None:
+            return None
+        reason = f"time.stop_when: {self.key} = {hit[self.key]:g} > 0 at the output t = {hit['t']:.6e}"
+        if self.progress:
+            self.progress.message(reason)
+        return Stop("completed", reason, 0, output=False)
+
+
 class MaxSteps:
     def __init__(self, max_steps: int):
         self.max_steps = max_steps

@@ -89,3 +89,22 @@ def test_one_rank_equals_two(runs):
         assert abs(a["packing_phi_s"] - b["packing_phi_s"]) < (1e-8 if same else 1e-4)
         if a["cavities"]:
             assert abs(a["cavity_width_mean"] / b["cavity_width_mean"] - 1) < (1e-6 if same else 0.02)
+
+
+def test_stop_when_stops_at_the_first_output_with_a_cavity(tmp_path):
+    """time.stop_when = "cavities": the run ends, completed, at the first output where a cavity
+    has formed. The oracle is the same run without it: the stopped run's outputs are its outputs
+    up to that one, with the same counts, and the step that ended it is the one across that time."""
+    times = "time.output_times=[0.0002, 0.0004, 0.0006, 0.0008, 0.001, 0.0012]"
+    run_cli("run", "cavity", "--set", "time.t_end=0.0014", "--set", times, "--quiet", "--output", str(tmp_path / "all"))
+    run_cli("run", "cavity", "--set", "time.t_end=0.0014", "--set", times, "--set", "time.stop_when=cavities",
+            "--quiet", "--output", str(tmp_path / "stop"))
+    full, stopped = summary(tmp_path / "all"), summary(tmp_path / "stop")
+    first = next(i for i, m in enumerate(full["metrics"]) if m["cavities"] > 0)
+    assert 0 < first < len(full["metrics"]) - 1           # it forms inside the span, not at its end
+    got = stopped["metrics"]
+    assert stopped["status"] == "completed" and len(got) == first + 1
+    assert [(m["t"], m["cavities"]) for m in got] == [(m["t"], m["cavities"]) for m in full["metrics"][:first + 1]]
+    assert "stop_when" in stopped["reason"] and "cavities" in stopped["reason"]
+    t_form, t_next = full["metrics"][first]["t"], full["metrics"][first + 1]["t"]
+    assert t_form <= stopped["t_final"] < t_next

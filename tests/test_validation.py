@@ -294,3 +294,9 @@ def test_restart_of_a_checkpoint_that_predates_a_parameter(tmp_path):
     p = run_cli("run", "--restart", str(a), "--set", "lambda_lat=0.9", "--set", "time.t_end=3e-7",
                 check=False, timeout=300)
     one_line_exit_2(p, "lambda_lat")
+
+
+def test_stop_when_must_be_a_metric_of_the_model():
+    msg = refused("cavity", ["time.stop_when=domains"], "time.stop_when")
+    assert "cavities" in msg                     # names the model's metrics
+    assert scene.load("cavity", ["time.stop_when=cavities"]).time["stop_when"] == "cavities"
