@@ -93,12 +93,13 @@ def test_one_rank_equals_two(runs):
 
 def test_stop_when_stops_at_the_first_output_with_a_cavity(tmp_path):
     """time.stop_when = "cavities": the run ends, completed, at the first output where a cavity
-    has formed. The oracle is the same run without it: the stopped run's outputs are its outputs
-    up to that one, with the same counts, and the step that ended it is the one across that time."""
+    has formed. The oracle is the same run without it (1 rank): the stopped run's (2 ranks) outputs
+    are its outputs up to that one, with the same counts, and the step that ended it is the one
+    across that time."""
     times = "time.output_times=[0.0002, 0.0004, 0.0006, 0.0008, 0.001, 0.0012]"
     run_cli("run", "cavity", "--set", "time.t_end=0.0014", "--set", times, "--quiet", "--output", str(tmp_path / "all"))
     run_cli("run", "cavity", "--set", "time.t_end=0.0014", "--set", times, "--set", "time.stop_when=cavities",
-            "--quiet", "--output", str(tmp_path / "stop"))
+            "--quiet", "--output", str(tmp_path / "stop"), ranks=2)       # every rank stops alike
     full, stopped = summary(tmp_path / "all"), summary(tmp_path / "stop")
     first = next(i for i, m in enumerate(full["metrics"]) if m["cavities"] > 0)
     assert 0 < first < len(full["metrics"]) - 1           # it forms inside the span, not at its end
