@@ -136,10 +136,12 @@ class Problem:
         hold = sum(ufl.inner(us[i] - u0s[i], vs[i]) * ufl.dx
                    for i, f in enumerate(model.fields) if f not in model.algebraic)
         R = ufl.replace(self.forms.residual, {v: keep}) + hold
-        return self._newton(R, "algebraic_")
+        return self._newton(R, "algebraic_", model.algebraic_mumps)
 
-    def _newton(self, R, prefix: str):
-        """A Newton solver (MUMPS LU, tight tolerances) of the form R(u) = 0 on the constrained space."""
+    def _newton(self, R, prefix: str, mumps=None):
+        """A Newton solver (MUMPS LU, tight tolerances) of the form R(u) = 0 on the constrained space;
+        mumps: MUMPS controls of its factorisation, {"cntl_1": 0.0, "icntl_7": 5, ...}, set on this
+        solver's factor only (the options database would carry them to every later solver)."""
         W = self.W
         Rf = dolfinx.fem.form(R)
         Jf = dolfinx.fem.form(ufl.derivative(R, self.u, ufl.TrialFunction(W)))
@@ -173,6 +175,13 @@ class Problem:
             # none (a state already in equilibrium) would leave PETSc warning of an unused option
             opts.getInt(f"{prefix}mat_mumps_icntl_14")
         snes.setFromOptions()
+        if mumps:
+            snes.getKSP().setOperators(A, A)
+            pc.setFactorSetUpSolverType()
+            factor = pc.getFactorMatrix()
+            for key, value in mumps.items():
+                kind, n = key.split("_")
+                factor.setMumpsCntl(int(n), value) if kind == "cntl" else factor.setMumpsIcntl(int(n), value)
         self._keep.append((Rf, Jf, F, A))
         return snes, self.create_vector()
 

@@ -255,6 +255,18 @@ def test_box_serial_equals_two_ranks_and_conserves(box_runs):
 
 
 @serial_only
+def test_output_resolve_on_the_default_box(tmp_path):
+    """The algebraic re-solve at an output between two steps, on the default 32 x 32 box: with
+    MUMPS' threshold pivoting it ran out of working space at every output (INFO(1) = -9) and the
+    run wrote TS's interpolant there; without pivoting (the model's algebraic_mumps) it solves."""
+    run_cli("run", "cavity-2d", "--set", "time.t_end=3e-8", "--set", "time.output_times=[1.5e-8]", "--quiet",
+            "--output", str(tmp_path / "box"))
+    s = summary(tmp_path / "box")
+    assert s["status"] == "completed" and s["outputs_interpolated"] == []
+    assert [m["t"] for m in s["metrics"]] == [0.0, 1.5e-8, 3e-8]
+
+
+@serial_only
 def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
     """kill -9 of a 2-rank box run after a checkpoint, restart on 1 rank: it ends where the
     unbroken run does, to the time tolerance (the restart begins a new BDF history; measured

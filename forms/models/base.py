@@ -63,6 +63,7 @@ class Model:
     ensemble_figure: str | None = None         # plot of several runs of this model (solver.plot)
     analyses: Sequence[str] = ()               # commands that apply to this model, e.g. "lsa"
     fieldsplit_options: Mapping = field(default_factory=dict)   # PETSc options of solver.linear = "fieldsplit"
+    algebraic_mumps: Mapping = field(default_factory=dict)      # MUMPS controls of the algebraic re-solve
     # field -> (shape, degree offset): e.g. {"u_s": ("vector", 1)} is a vector field one degree
     # above the scene's mesh.degree (Taylor-Hood against the pressure-like potential); others scalar
     elements: Mapping[str, tuple] = field(default_factory=dict)

@@ -182,7 +182,11 @@ MODEL = Model(
     columns=("cavities", "cavity_radius_mean", "cavity_spacing_mean", "packing_phi_s", "phi_g_max", "d_max"),
     elements={"u_s": ("vector", 1), "phi_g": ("scalar", 1), "phi": ("scalar", 1), "nu_g": ("scalar", 1),
               "nu_l": ("scalar", 1), "d": ("scalar", 1)},
-    pinned=("u_s", "mu_l"), undrained_start=True, safe_step=True, consistent_degree=2)
+    pinned=("u_s", "mu_l"), undrained_start=True, safe_step=True, consistent_degree=2,
+    # the algebraic re-solve at an output: MUMPS' threshold pivoting delays so many pivots on this
+    # system that it runs out of working space (INFO(1) = -9 at every output of the 32 x 32 box);
+    # without pivoting it converges in one Newton iteration (measured, session 15)
+    algebraic_mumps={"cntl_1": 0.0})
 
 #: the damage eliminated (energy.local_damage): six unknowns, no Lambda_d (the limit of the paper's
 #: damage length 1e-8, l_d = 1e-4, far below the box's node spacing 1.3e-3)
