@@ -108,10 +108,12 @@ class Steady:
 
 class MetricReached:
     """Stop at the first output whose metric `key` is > 0 (time.stop_when, e.g. "cavities": the
-    cavities' formation), the run completed there."""
+    cavities' formation), or at the first output at least `after` later (time.stop_after: the
+    later ones given time to open as well), the run completed there."""
 
-    def __init__(self, key: str, progress=None):
-        self.key, self.progress = key, progress
+    def __init__(self, key: str, after: float = 0.0, progress=None):
+        self.key, self.after, self.progress = key, after, progress
+        self.first = None
 
     def start(self, state):
         self.seen = len(state.extra.get("metrics", []))
@@ -119,13 +121,18 @@ class MetricReached:
     def stop(self, state):
         new = state.extra.get("metrics", [])[self.seen:]
         self.seen += len(new)
-        hit = next((m for m in new if (m.get(self.key) or 0) > 0), None)
-        if hit is None:
-            return None
-        reason = f"time.stop_when: {self.key} = {hit[self.key]:g} > 0 at the output t = {hit['t']:.6e}"
-        if self.progress:
-            self.progress.message(reason)
-        return Stop("completed", reason, 0, output=False)
+        for m in new:
+            if self.first is None and (m.get(self.key) or 0) > 0:
+                self.first = m
+            if self.first is not None and m["t"] >= self.first["t"] + self.after * (1 - 1e-12):
+                reason = (f"time.stop_when: {self.key} = {self.first[self.key]:g} > 0 at the output "
+                          f"t = {self.first['t']:.6e}")
+                if self.after:
+                    reason += f"; stopped at the output t = {m['t']:.6e} (time.stop_after = {self.after:g})"
+                if self.progress:
+                    self.progress.message(reason)
+                return Stop("completed", reason, 0, output=False)
+        return None
 
 
 class MaxSteps:

@@ -95,7 +95,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "time": {"t0": (float, 0.0, _ge(0)), "t_end": (float, None, None),
              "outputs": (int, 20, _gt(0)), "spacing": (str, "log", None),
              "first_output": (float, 1e-5, _gt(0)), "output_times": (list, [], None),
-             "steady_tol": (float, 0.0, _ge(0)), "stop_when": (str, "", None)},
+             "steady_tol": (float, 0.0, _ge(0)), "stop_when": (str, "", None),
+             "stop_after": (float, 0.0, _ge(0))},
     "solver": {"ts_type": (str, "bdf", None), "order": (int, 2, _open(0, 7)),
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
@@ -709,6 +710,8 @@ def _check_cross(s: dict, model) -> None:
     if not time["t_end"] > time["t0"]:
         raise SceneError(f"time.t_end = {time['t_end']!r}: the time span ends before it starts "
                          f"(must be > time.t0 = {time['t0']})")
+    if time["stop_after"] and not time["stop_when"]:
+        raise SceneError("time.stop_after: a delay after time.stop_when's event, but time.stop_when is not set")
     if time["stop_when"] and time["stop_when"] not in model.columns:
         raise SceneError(f"time.stop_when = {time['stop_when']!r}: not a metric of model '{model.name}' "
                          f"(the run stops at the first output where it is > 0; its metrics: "

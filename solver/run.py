@@ -166,7 +166,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0) -> int:
     if scene.time["steady_tol"] > 0:
         hooks.append(guards.Steady(scene.time["steady_tol"], progress))
     if scene.time["stop_when"]:
-        hooks.append(guards.MetricReached(scene.time["stop_when"], progress))
+        hooks.append(guards.MetricReached(scene.time["stop_when"], scene.time["stop_after"], progress))
     hooks += [guards.MaxSteps(scene.solver["max_steps"]),
               recorders.Checkpoints(outdir, scene, cp["every_steps"], cp["every_seconds"], cp["keep"],
                                     fresh=fresh, segment=segment),

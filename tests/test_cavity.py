@@ -93,19 +93,21 @@ def test_one_rank_equals_two(runs):
 
 def test_stop_when_stops_at_the_first_output_with_a_cavity(tmp_path):
     """time.stop_when = "cavities": the run ends, completed, at the first output where a cavity
-    has formed. The oracle is the same run without it (1 rank): the stopped run's (2 ranks) outputs
-    are its outputs up to that one, with the same counts, and the step that ended it is the one
-    across that time."""
+    has formed; with time.stop_after = a, at the first output at least a later. The oracle is the
+    same run without them (1 rank): the stopped runs' (2 ranks) outputs are its outputs up to
+    that one, with the same counts, and the step that ended each is the one across that time."""
     times = "time.output_times=[0.0002, 0.0004, 0.0006, 0.0008, 0.001, 0.0012]"
     run_cli("run", "cavity", "--set", "time.t_end=0.0014", "--set", times, "--quiet", "--output", str(tmp_path / "all"))
-    run_cli("run", "cavity", "--set", "time.t_end=0.0014", "--set", times, "--set", "time.stop_when=cavities",
-            "--quiet", "--output", str(tmp_path / "stop"), ranks=2)       # every rank stops alike
-    full, stopped = summary(tmp_path / "all"), summary(tmp_path / "stop")
-    first = next(i for i, m in enumerate(full["metrics"]) if m["cavities"] > 0)
-    assert 0 < first < len(full["metrics"]) - 1           # it forms inside the span, not at its end
-    got = stopped["metrics"]
-    assert stopped["status"] == "completed" and len(got) == first + 1
-    assert [(m["t"], m["cavities"]) for m in got] == [(m["t"], m["cavities"]) for m in full["metrics"][:first + 1]]
-    assert "stop_when" in stopped["reason"] and "cavities" in stopped["reason"]
-    t_form, t_next = full["metrics"][first]["t"], full["metrics"][first + 1]["t"]
-    assert t_form <= stopped["t_final"] < t_next
+    full = summary(tmp_path / "all")["metrics"]
+    first = next(i for i, m in enumerate(full) if m["cavities"] > 0)
+    assert 0 < first < len(full) - 3           # it forms inside the span, not at its end
+    for after, last in ((0.0, first), (3e-4, first + 2)):    # 2e-4 between the outputs
+        out = tmp_path / f"stop{after:g}"
+        run_cli("run", "cavity", "--set", "time.t_end=0.0014", "--set", times, "--set", "time.stop_when=cavities",
+                "--set", f"time.stop_after={after}", "--quiet", "--output", str(out), ranks=2)   # every rank alike
+        stopped = summary(out)
+        got = stopped["metrics"]
+        assert stopped["status"] == "completed" and len(got) == last + 1, (after, [m["t"] for m in got])
+        assert [(m["t"], m["cavities"]) for m in got] == [(m["t"], m["cavities"]) for m in full[:last + 1]]
+        assert "stop_when" in stopped["reason"] and "cavities" in stopped["reason"]
+        assert full[last]["t"] <= stopped["t_final"] < full[last + 1]["t"]

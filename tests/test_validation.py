@@ -300,3 +300,5 @@ def test_stop_when_must_be_a_metric_of_the_model():
     msg = refused("cavity", ["time.stop_when=domains"], "time.stop_when")
     assert "cavities" in msg                     # names the model's metrics
     assert scene.load("cavity", ["time.stop_when=cavities"]).time["stop_when"] == "cavities"
+    refused("cavity", ["time.stop_after=1e-4"], "time.stop_after")      # a delay after no event
+    refused("cavity", ["time.stop_when=cavities", "time.stop_after=-1e-4"], "time.stop_after")
