@@ -179,9 +179,12 @@ class Problem:
             snes.getKSP().setOperators(A, A)
             pc.setFactorSetUpSolverType()
             factor = pc.getFactorMatrix()
+            setters = {"cntl": factor.setMumpsCntl, "icntl": factor.setMumpsIcntl}
             for key, value in mumps.items():
-                kind, n = key.split("_")
-                factor.setMumpsCntl(int(n), value) if kind == "cntl" else factor.setMumpsIcntl(int(n), value)
+                kind, _, n = key.partition("_")
+                if kind not in setters or not n.isdigit():
+                    raise ValueError(f"MUMPS control {key!r}: expected cntl_<n> or icntl_<n>")
+                setters[kind](int(n), value)
         self._keep.append((Rf, Jf, F, A))
         return snes, self.create_vector()
 
