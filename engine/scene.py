@@ -23,6 +23,7 @@ from forms.models import MODELS
 
 RUN_DIR = Path(__file__).resolve().parent.parent / "run"
 DEFAULT_SCENE = "cavity"
+MAX_OUTPUTS = 100_000   # time.output_every: more outputs than this is a mistyped interval
 
 
 class SceneError(ValueError):
@@ -96,7 +97,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
              "outputs": (int, 20, _gt(0)), "spacing": (str, "log", None),
              "first_output": (float, 1e-5, _gt(0)), "output_times": (list, [], None),
              "steady_tol": (float, 0.0, _ge(0)), "stop_when": (str, "", None),
-             "stop_after": (float, 0.0, _ge(0))},
+             "stop_after": (float, 0.0, _ge(0)), "output_every": (float, 0.0, _ge(0)),
+             "output_from": (float, 0.0, _ge(0))},
     "solver": {"ts_type": (str, "bdf", None), "order": (int, 2, _open(0, 7)),
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
@@ -138,9 +140,8 @@ class Scene:
 
     def output_times(self) -> list[float]:
         t = self.time
-        if t["output_times"]:   # times past t_end are dropped, t_end itself is always written
-            out = sorted({float(x) for x in t["output_times"] if x < t["t_end"]} | {t["t_end"]})
-            return out
+        if t["output_times"] or t["output_every"]:   # times past t_end are dropped, t_end is always written
+            return sorted({float(x) for x in [*t["output_times"], *self._every()] if x < t["t_end"]} | {t["t_end"]})
         n, t0, t1 = t["outputs"], t["t0"], t["t_end"]
         if t["spacing"] == "linear" or n == 1:
             return [t0 + (t1 - t0) * (i + 1) / n for i in range(n)]
@@ -148,6 +149,16 @@ class Scene:
         if a >= t1:
             return [t1]
         return [a * (t1 / a) ** (i / (n - 1)) for i in range(n)]
+
+    def _every(self) -> list[float]:
+        """time.output_every: every that much from time.output_from (or t0) to t_end, the times
+        computed from the index (no accumulated round-off), t0 itself not written."""
+        t = self.time
+        if not t["output_every"]:
+            return []
+        start, every = max(t["output_from"], t["t0"]), t["output_every"]
+        n = math.floor((t["t_end"] - start) / every * (1 + 1e-12))
+        return [start + i * every for i in range(n + 1) if start + i * every > t["t0"]]
 
     def as_dict(self) -> dict:
         return {"name": self.name, "model": self.model, "description": self.description,
@@ -716,6 +727,14 @@ def _check_cross(s: dict, model) -> None:
         raise SceneError(f"time.stop_when = {time['stop_when']!r}: not a metric of model '{model.name}' "
                          f"(the run stops at the first output where it is > 0; its metrics: "
                          f"{', '.join(model.columns) or 'none'})")
+    if time["output_from"] and not time["output_every"]:
+        raise SceneError("time.output_from: the start of time.output_every's outputs, but time.output_every is not set")
+    if time["output_every"] and time["output_from"] >= time["t_end"]:
+        raise SceneError(f"time.output_from = {time['output_from']!r}: no output of time.output_every before "
+                         f"time.t_end = {time['t_end']!r}")
+    if time["output_every"] and (time["t_end"] - max(time["output_from"], time["t0"])) / time["output_every"] > MAX_OUTPUTS:
+        raise SceneError(f"time.output_every = {time['output_every']!r}: more than {MAX_OUTPUTS:,} outputs "
+                         f"from {max(time['output_from'], time['t0'])!r} to time.t_end = {time['t_end']!r}")
     for x in time["output_times"]:
         if not isinstance(x, (int, float)) or isinstance(x, bool) or not x > time["t0"]:
             raise SceneError(f"time.output_times: {x!r} is not a time after t0 = {time['t0']}")

@@ -74,6 +74,23 @@ def test_output_times_log_and_linear():
     assert s.output_times() == [0.25, 0.5, 0.75, 1.0]
 
 
+def test_output_every_is_an_arithmetic_window():
+    # every 1e-5 from 5e-4 to 1e-3: 51 times, each equal to 5e-4 + i 1e-5 (computed by hand, no drift)
+    s = scene.load("gas-liquid", ["time.t_end=1e-3", "time.output_every=1e-5", "time.output_from=5e-4"])
+    t = s.output_times()
+    assert len(t) == 51 and t[0] == 5e-4 and t[-1] == 1e-3
+    assert max(abs(a - (5e-4 + i * 1e-5)) for i, a in enumerate(t)) < 1e-18
+    # joined with time.output_times; from t0 (not written itself) when output_from is not set
+    s = scene.load("gas-liquid", ["time.t_end=1.0", "time.output_every=0.25", "time.output_times=[0.1]"])
+    assert s.output_times() == [0.1, 0.25, 0.5, 0.75, 1.0]
+    for bad, key in ((["time.output_from=0.5"], "time.output_from"),              # a start without an interval
+                     (["time.t_end=1", "time.output_every=1e-9"], "time.output_every"),   # 1e9 outputs
+                     (["time.t_end=1", "time.output_every=0.1", "time.output_from=2"], "time.output_from"),
+                     (["time.output_every=-1"], "time.output_every")):
+        with pytest.raises(SceneError, match=key):
+            scene.load("gas-liquid", bad)
+
+
 def test_unknown_scene_lists_builtins():
     with pytest.raises(SceneError, match="gas-liquid"):
         scene.load("no-such-scene")
