@@ -168,6 +168,9 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--members", type=int, default=50, help="seeds per D (default 50, as in the paper)")
     st.add_argument("--scene", choices=["cavity", "cavity-2d", "cavity-3d"], default="cavity",
                     help="cavity-size: the cavity scene of the ensemble (default: the 1D cavity)")
+    st.add_argument("--set-at", nargs=2, action="append", default=[], metavar=("D", "KEY=VALUE"),
+                    help="cavity-size: override for the members at that D only (after --set), e.g. each D's "
+                         "window of outputs: --set-at 5 time.output_from=9e-5")
     st.add_argument("--keep-failed", action="store_true",
                     help="cavity-size: do not run again the members that failed before (they are counted as failed)")
     _set_of_runs_options(st, "output/cavity-size")
@@ -303,9 +306,10 @@ def main(argv=None) -> int:
                                 lambda: pfhub.study(args.variant, args.cells, args.tols, args.t_end, args.set,
                                                     args.output, args.ranks_per_run, args.quiet))
         if args.command == "study":
-            return checked_then(lambda: scenes.load(args.scene, args.set), lambda: studies.cavity_size(
+            return checked_then(lambda: studies.cavity_size_members(args.D, 1, args.set, args.scene, args.set_at),
+                                lambda: studies.cavity_size(
                 args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet,
-                scene_name=args.scene, keep_failed=args.keep_failed))
+                scene_name=args.scene, keep_failed=args.keep_failed, set_at=args.set_at))
         return checked_then(lambda: studies.load_sweep(args.sweep, args.set), lambda: studies.sweep(
             args.sweep, args.set, args.output, args.ranks_per_run, args.quiet))
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import time
@@ -175,23 +176,45 @@ def lsa_of_scene(sc, D: float):
     return lsa.derived(params, sc.energy_terms, sc.potentials)
 
 
+def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name: str = "cavity",
+                        set_at=()) -> list[tuple[str, scenes.Scene]]:
+    """The members of the cavity-size study: (name, scene) for each D and seed 1..n_members, with
+    the overrides and then those of set_at [(D, "key=value"), ...] that name this D (a D that is
+    not one of D_list is refused: its settings would apply to nothing)."""
+    at = {}
+    for D, item in set_at:
+        try:
+            value = float(D)
+        except ValueError:
+            raise scenes.SceneError(f"--set-at {D} {item}: {D!r} is not a value of D") from None
+        if not any(math.isclose(value, d, rel_tol=1e-12) for d in D_list):
+            raise scenes.SceneError(f"--set-at {D} {item}: D = {D} is not one of the study's D "
+                                    f"({', '.join(f'{d:g}' for d in D_list)})")
+        at.setdefault(value, []).append(item)
+    members = []
+    for D in D_list:
+        extra = next((v for k, v in at.items() if math.isclose(k, D, rel_tol=1e-12)), [])
+        for seed in range(1, n_members + 1):
+            sc = scenes.load(scene_name, list(overrides) + extra + [f"D={D}", f"initial.seed={seed}"])
+            members.append((f"D={D:g}/seed={seed:03d}", sc))
+    return members
+
+
 def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
-                quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity", keep_failed: bool = False) -> int:
+                quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity", keep_failed: bool = False,
+                set_at=()) -> int:
     """Section "Characteristic Cavity Size": for each D an ensemble of seeded runs of the cavity
     scene `scene_name` (cavity, cavity-2d, cavity-3d); cavity count, width (in 2D/3D the
     equivalent diameter) and spacing (in 2D/3D the mean nearest-neighbour distance of the
     centroids) at formation (the first output with a cavity) and at the final time, in 2D/3D the
     aspect ratio and circularity, aggregated over the completed members (the failed ones counted:
-    keep_failed does not run them again), against the LSA's pi/k*."""
+    keep_failed does not run them again), against the LSA's pi/k*. set_at: per-D overrides
+    (cavity_size_members), e.g. each D's window of outputs around its formation."""
     import numpy as np
 
     from engine import mesh as meshes
     outdir = Path(outdir or Path("output") / ("cavity-size" if scene_name == "cavity" else f"cavity-size-{scene_name}"))
-    members = []
-    for D in D_list:
-        for seed in range(1, n_members + 1):
-            sc = scenes.load(scene_name, list(overrides) + [f"D={D}", f"initial.seed={seed}"])
-            members.append((f"D={D:g}/seed={seed:03d}", sc))
+    members = cavity_size_members(D_list, n_members, overrides, scene_name, set_at)
     rows = run_members(members, outdir, ranks_per_run, comm, quiet, keep_failed=keep_failed)
     code = 0 if all(r["status"] == "completed" for r in rows) else 1
     if comm.rank != 0:
@@ -234,7 +257,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     spacing = "the mean distance between successive cavities" if dim == 1 else \
         "the mean nearest-neighbour distance of the cavities' centroids (minimum image; one cavity: the box length)"
     (outdir / "cavity_size.json").write_text(json.dumps({
-        "scene": scene_name,
+        "scene": scene_name, "set": list(overrides), "set_at": [list(a) for a in set_at],
         "note": f"lsa_pi_over_kstar = pi/k* is half the fastest-growing wavelength: it compares with half "
                 f"the mean spacing of the cavities as they form (formation_*: the first output with a cavity); "
                 f"width is {width}; spacing is {spacing}; unprefixed: at the final time",

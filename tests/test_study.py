@@ -21,9 +21,13 @@ def test_cavity_size_study_1d_aggregates_its_members(tmp_path):
     on 2 ranks (one member per rank at a time)."""
     out = tmp_path / "study"
     run_cli("study", "cavity-size", "--D", "0.5", "2", "--members", "2", "--set", "time.t_end=0.002",
-            "--set", "time.output_times=[0.0005, 0.001, 0.0015, 0.002]", "--output", str(out), "--quiet", ranks=2)
+            "--set", "time.output_times=[0.0005, 0.001, 0.0015, 0.002]", "--set-at", "0.5", "time.output_times=[]",
+            "--output", str(out), "--quiet", ranks=2)
     study = json.loads((out / "cavity_size.json").read_text())
     assert study["scene"] == "cavity"
+    # --set-at 0.5: those members alone write only t_end (their metrics: one output)
+    assert [len(summary(m["output"])["metrics"]) for m in _members(study, 0.5)] == [1, 1]
+    assert [len(summary(m["output"])["metrics"]) for m in _members(study, 2.0)] == [4, 4]
     rows = {r["D"]: r for r in study["table"]}
     assert rows[0.5]["cavities_mean"] == 0 and rows[0.5]["formed"] == 0 and rows[0.5]["width_mean"] == 0
     row = rows[2.0]
@@ -62,3 +66,19 @@ def test_cavity_size_study_2d_uses_the_plane_base_state(tmp_path):
     expected = lsa.derived({**p, "lateral_dims": 1}, scene.load("cavity-2d").energy_terms).cavity_size_estimate
     assert row["lsa_pi_over_kstar"] == pytest.approx(expected, rel=1e-9)
     assert abs(row["lsa_pi_over_kstar"] / 0.05268 - 1) > 0.01
+
+
+def test_set_at_applies_to_its_D_only():
+    from engine.scene import SceneError
+    from solver import studies
+    members = studies.cavity_size_members([2.0, 5.0], 2, ["time.t_end=1e-3"], "cavity-2d",
+                                          [("5", "time.output_every=2e-6"), ("5.0", "time.output_from=9e-5")])
+    every = {name: (sc.time["output_every"], sc.time["output_from"], sc.parameters["D"]) for name, sc in members}
+    assert every == {"D=2/seed=001": (0.0, 0.0, 2.0), "D=2/seed=002": (0.0, 0.0, 2.0),
+                     "D=5/seed=001": (2e-6, 9e-5, 5.0), "D=5/seed=002": (2e-6, 9e-5, 5.0)}
+    with pytest.raises(SceneError, match="not one of the study's D"):
+        studies.cavity_size_members([2.0], 1, [], "cavity-2d", [("2.5", "time.output_every=1e-5")])
+    with pytest.raises(SceneError, match="not a value of D"):
+        studies.cavity_size_members([2.0], 1, [], "cavity-2d", [("two", "time.output_every=1e-5")])
+    with pytest.raises(SceneError, match="time.output_from"):         # the scene's own check, per D
+        studies.cavity_size_members([2.0], 1, [], "cavity-2d", [("2", "time.output_from=1e-4")])
