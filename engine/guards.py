@@ -116,7 +116,12 @@ class MetricReached:
         self.first = None
 
     def start(self, state):
-        self.seen = len(state.extra.get("metrics", []))
+        """A restart's earlier outputs (the checkpoint's metrics) are not scanned for a stop, but
+        their first hit is kept: time.stop_after counts from it, not from the first hit after the
+        restart."""
+        done = state.extra.get("metrics", [])
+        self.seen = len(done)
+        self.first = next((m for m in done if (m.get(self.key) or 0) > 0), None)
 
     def stop(self, state):
         new = state.extra.get("metrics", [])[self.seen:]

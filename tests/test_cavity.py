@@ -111,3 +111,14 @@ def test_stop_when_stops_at_the_first_output_with_a_cavity(tmp_path):
         assert [(m["t"], m["cavities"]) for m in got] == [(m["t"], m["cavities"]) for m in full[:last + 1]]
         assert "stop_when" in stopped["reason"] and "cavities" in stopped["reason"]
         assert full[last]["t"] <= stopped["t_final"] < full[last + 1]["t"]
+    # across a restart between the first cavity and the stop: the delay counts from the first
+    # cavity before the restart (found: counted from the first one after it, a delay later)
+    out, mid = tmp_path / "segments", full[first + 1]["t"]
+    common = ["--set", times, "--set", "time.stop_when=cavities", "--set", "time.stop_after=3e-4",
+              "--quiet", "--output", str(out)]
+    run_cli("run", "cavity", "--set", f"time.t_end={mid!r}", *common)
+    assert summary(out)["status"] == "completed" and summary(out)["metrics"][-1]["t"] == mid
+    run_cli("run", "cavity", "--restart", str(out), "--set", "time.t_end=0.0014", *common)
+    resumed = summary(out)
+    assert resumed["status"] == "completed" and "stop_after" in resumed["reason"]
+    assert [m["t"] for m in resumed["metrics"]] == [m["t"] for m in full[:first + 3]]
