@@ -21,13 +21,15 @@ def test_cavity_size_study_1d_aggregates_its_members(tmp_path):
     on 2 ranks (one member per rank at a time)."""
     out = tmp_path / "study"
     run_cli("study", "cavity-size", "--D", "0.5", "2", "--members", "2", "--set", "time.t_end=0.002",
-            "--set", "time.output_times=[0.0005, 0.001, 0.0015, 0.002]", "--set-at", "0.5", "time.output_times=[]",
+            "--set", "time.output_times=[0.0005, 0.001, 0.0015, 0.002]", "--set-at", "0.5", "time.output_times=[0.001]",
             "--output", str(out), "--quiet", ranks=2)
     study = json.loads((out / "cavity_size.json").read_text())
     assert study["scene"] == "cavity"
-    # --set-at 0.5: those members alone write only t_end (their metrics: one output)
-    assert [len(summary(m["output"])["metrics"]) for m in _members(study, 0.5)] == [1, 1]
-    assert [len(summary(m["output"])["metrics"]) for m in _members(study, 2.0)] == [4, 4]
+    # --set-at 0.5: those members alone have their own output times
+    def times(D):
+        return [[m["t"] for m in summary(r["output"])["metrics"] if m["t"] > 0] for r in _members(study, D)]
+    assert times(0.5) == [[0.001, 0.002]] * 2
+    assert times(2.0) == [[0.0005, 0.001, 0.0015, 0.002]] * 2
     rows = {r["D"]: r for r in study["table"]}
     assert rows[0.5]["cavities_mean"] == 0 and rows[0.5]["formed"] == 0 and rows[0.5]["width_mean"] == 0
     row = rows[2.0]
