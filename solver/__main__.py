@@ -306,11 +306,16 @@ def main(argv=None) -> int:
                                 lambda: pfhub.study(args.variant, args.cells, args.tols, args.t_end, args.set,
                                                     args.output, args.ranks_per_run, args.quiet))
         if args.command == "study":
-            return checked_then(lambda: studies.cavity_size_members(args.D, 1, args.set, args.scene, args.set_at),
+            return checked_then(lambda: studies.check_kept(
+                studies.cavity_size_members(args.D, args.members, args.set, args.scene, args.set_at),
+                studies.cavity_size_outdir(args.scene, args.output), args.keep_failed),
                                 lambda: studies.cavity_size(
                 args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet,
                 scene_name=args.scene, keep_failed=args.keep_failed, set_at=args.set_at))
-        return checked_then(lambda: studies.load_sweep(args.sweep, args.set), lambda: studies.sweep(
+        def check_sweep():
+            spec, members = studies.load_sweep(args.sweep, args.set)
+            studies.check_kept(members, studies.sweep_outdir(spec, args.output))
+        return checked_then(check_sweep, lambda: studies.sweep(
             args.sweep, args.set, args.output, args.ranks_per_run, args.quiet))
 
     if args.command == "plot":

@@ -58,6 +58,36 @@ def load_sweep(name_or_path: str, overrides: list[str]) -> tuple[dict, list[tupl
     return spec, members
 
 
+def _default(key: str):
+    """The value a scene stored before `key` (section.name) existed has: the schema's default (a
+    neutral parameter's value for a parameter)."""
+    section, _, name = key.rpartition(".")
+    if section == "parameters":
+        return scenes.NEUTRAL.get(name, object())
+    return scenes.SCHEMA.get(section, {}).get(name, (None, object()))[1]
+
+
+def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
+    """Refuse (SceneError, before anything runs) to keep a member whose run in outdir was made with
+    other settings than the member asked for now: run_members keeps a completed member (a failed
+    one with keep_failed) unseen, so a changed --set would otherwise mix two ensembles in one
+    table. Keys a stored scene predates count as their defaults."""
+    stale = []
+    for name, sc in members:
+        s = records.read_summary(Path(outdir) / name) or {}
+        if not (s.get("status") == "completed" or keep_failed and s.get("status") == "failed"):
+            continue
+        fixed, free = scenes.restart_changes(s.get("scene_resolved") or {}, sc.as_dict())
+        diff = {k: v for k, v in {**fixed, **free}.items() if not (v[0] is None and v[1] == _default(k))}
+        if diff:
+            k, (a, b) = next(iter(sorted(diff.items())))
+            stale.append(f"{name} ({k}: {a!r} there, {b!r} now" + (f", and {len(diff) - 1} more" if len(diff) > 1 else "") + ")")
+    if stale:
+        raise scenes.SceneError(f"{outdir}: {len(stale)} member(s) completed with other settings, which would "
+                                f"be kept unrun: {'; '.join(stale[:3])}{' ...' if len(stale) > 3 else ''}; "
+                                "use another --output, or remove those members' directories")
+
+
 def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WORLD, quiet=False,
                 keep_failed: bool = False) -> list[dict]:
     """Run every (name, scene) member into outdir/name; returns one row per member (all ranks).
@@ -120,10 +150,18 @@ def write_table(rows, path: Path, columns) -> None:
             w.writerow([r["member"], r["status"], r["wall_time"], r["steps"], *[m.get(c) for c in columns]])
 
 
+def sweep_outdir(spec: dict, outdir: Path | None) -> Path:
+    return Path(outdir or Path("output") / spec["name"])
+
+
+def cavity_size_outdir(scene_name: str, outdir: Path | None) -> Path:
+    return Path(outdir or Path("output") / ("cavity-size" if scene_name == "cavity" else f"cavity-size-{scene_name}"))
+
+
 def sweep(name: str, overrides: list[str], outdir: Path | None, ranks_per_run: int, quiet: bool,
           comm=MPI.COMM_WORLD) -> int:
     spec, members = load_sweep(name, overrides)
-    outdir = Path(outdir or Path("output") / spec["name"])
+    outdir = sweep_outdir(spec, outdir)
     rows = run_members(members, outdir, ranks_per_run, comm, quiet)
     if comm.rank == 0:
         outdir.mkdir(parents=True, exist_ok=True)
@@ -213,7 +251,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     import numpy as np
 
     from engine import mesh as meshes
-    outdir = Path(outdir or Path("output") / ("cavity-size" if scene_name == "cavity" else f"cavity-size-{scene_name}"))
+    outdir = cavity_size_outdir(scene_name, outdir)
     members = cavity_size_members(D_list, n_members, overrides, scene_name, set_at)
     rows = run_members(members, outdir, ranks_per_run, comm, quiet, keep_failed=keep_failed)
     code = 0 if all(r["status"] == "completed" for r in rows) else 1

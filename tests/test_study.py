@@ -84,3 +84,19 @@ def test_set_at_applies_to_its_D_only():
         studies.cavity_size_members([2.0], 1, [], "cavity-2d", [("two", "time.output_every=1e-5")])
     with pytest.raises(SceneError, match="time.output_from"):         # the scene's own check, per D
         studies.cavity_size_members([2.0], 1, [], "cavity-2d", [("2", "time.output_from=1e-4")])
+
+
+def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
+    """A study resumed into its directory keeps its completed members unrun; one that completed
+    with other settings (here another t_end) is refused before anything runs, naming the member
+    and the setting, where before it was kept and mixed into the table."""
+    out = tmp_path / "study"
+    base = ["study", "cavity-size", "--D", "2", "--members", "1", "--set", "time.output_times=[0.0002]",
+            "--output", str(out), "--quiet"]
+    run_cli(*base, "--set", "time.t_end=0.0002")
+    first = summary(out / "D=2" / "seed=001")
+    again = run_cli(*base, "--set", "time.t_end=0.0002")                 # the same settings: kept
+    assert summary(out / "D=2" / "seed=001")["wall_time"] == first["wall_time"] and again.returncode == 0
+    p = run_cli(*base, "--set", "time.t_end=0.0003", check=False)
+    assert p.returncode == 2 and "D=2/seed=001" in p.stderr and "time.t_end" in p.stderr, p.stderr
+    assert summary(out / "D=2" / "seed=001")["t_final"] == first["t_final"]      # nothing ran
