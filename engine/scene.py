@@ -703,6 +703,16 @@ def restart_changes(old: dict, new: dict) -> tuple[dict, dict]:
     return fixed, {k: v for k, v in diff.items() if k not in fixed}
 
 
+def stored_default(key: str):
+    """The value of `key` (section.name, as restart_changes names it) in a scene stored before the
+    key existed: the schema's default, or a neutral parameter's value (upgrade_stored); a
+    sentinel equal to nothing if there is none."""
+    section, _, name = key.rpartition(".")
+    if section == "parameters":
+        return NEUTRAL.get(name, object())
+    return SCHEMA.get(section, {}).get(name, (None, object()))[1]
+
+
 def _check_cross(s: dict, model) -> None:
     mesh, time, init, p = s["mesh"], s["time"], s["initial"], s["parameters"]
     if s["solver"]["linear"] == "fieldsplit" and not model.splits:

@@ -58,15 +58,6 @@ def load_sweep(name_or_path: str, overrides: list[str]) -> tuple[dict, list[tupl
     return spec, members
 
 
-def _default(key: str):
-    """The value a scene stored before `key` (section.name) existed has: the schema's default (a
-    neutral parameter's value for a parameter)."""
-    section, _, name = key.rpartition(".")
-    if section == "parameters":
-        return scenes.NEUTRAL.get(name, object())
-    return scenes.SCHEMA.get(section, {}).get(name, (None, object()))[1]
-
-
 def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
     """Refuse (SceneError, before anything runs) to keep a member whose run in outdir was made with
     other settings than the member asked for now: run_members keeps a completed member (a failed
@@ -78,7 +69,7 @@ def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
         if not (s.get("status") == "completed" or keep_failed and s.get("status") == "failed"):
             continue
         fixed, free = scenes.restart_changes(s.get("scene_resolved") or {}, sc.as_dict())
-        diff = {k: v for k, v in {**fixed, **free}.items() if not (v[0] is None and v[1] == _default(k))}
+        diff = {k: v for k, v in {**fixed, **free}.items() if not (v[0] is None and v[1] == scenes.stored_default(k))}
         if diff:
             k, (a, b) = next(iter(sorted(diff.items())))
             stale.append(f"{name} ({k}: {a!r} there, {b!r} now" + (f", and {len(diff) - 1} more" if len(diff) > 1 else "") + ")")
