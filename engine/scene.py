@@ -70,6 +70,8 @@ PARAMETERS = {
     # cavity-2d/3d (not in the paper): the floor of the solid fraction in a cavity (forms.energy.psi_floor)
     "phi_s_floor": ((lambda v: 0 <= v < 1, "in [0, 1)"), "solid fraction below which the floor's barrier acts (0: none, the paper's)"),
     "floor_scale": (_ge(0), "energy scale of the floor's barrier, per unit volume in units of E_mix"),
+    "tie_scale": (_ge(0), "energy scale of the tie of each cell's deformation to the porosity field "
+                          "(forms.energy.psi_tie; 0: none, the paper's)"),
     # poromechanics: where the inflow Q0 enters the left face (not in the paper: its flow is 1D)
     "inlet_y": (_ANY, "centre y of the inlet on the left face"),
     "inlet_width": (_gt(0), "width of the inlet on the left face"),
@@ -645,11 +647,11 @@ def _evaluate_all(expressions: dict, values: dict) -> dict:
 
 #: Parameters added after runs were stored, with the value that reproduces the physics those runs
 #: had without them: a checkpoint written before a model gained one restarts with this value.
-NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0, "eta_s": 0.0, "phi_s_floor": 0.0, "floor_scale": 0.0}
+NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0, "eta_s": 0.0, "phi_s_floor": 0.0, "floor_scale": 0.0, "tie_scale": 0.0}
 
 #: parameters that choose between forms (branches taken when the forms are built): handed to the
 #: forms as numbers, every other parameter as a dolfinx Constant (a Constant is always truthy)
-SWITCHES = frozenset({"dilation_split"})
+SWITCHES = frozenset({"dilation_split", "tie_scale"})
 
 
 def upgrade_stored(stored: dict) -> list[str]:

@@ -7,6 +7,10 @@ and the damage d with its Lagrangian gradient (Eq. Psi All):
 
     psi = psi_mix + psi_elastic + psi_damage + psi_interface
 
+Two terms are not in the paper and vanish at their parameters' 0 (the paper's model): the solid's
+floor (psi_floor) and the tie of each cell's deformation to the porosity field (psi_tie), both
+for the skeleton as a field in 2D/3D (docs/model.md).
+
 psi_bulk (Eq. Psi1) is linear in the nominal fractions with constant
 coefficients: it adds a constant to each potential and drops out of every
 gradient, so no scene includes it.
@@ -23,7 +27,7 @@ from typing import Mapping, Sequence
 import ufl
 
 #: the energy terms a scene can select
-TERMS = ("mix", "elastic", "damage", "interface", "polynomial", "floor")
+TERMS = ("mix", "elastic", "damage", "interface", "polynomial", "floor", "tie")
 
 
 @dataclass(frozen=True)
@@ -269,6 +273,22 @@ def psi_floor(s: State, p: Mapping):
     return p["floor_scale"] * (x - 1 - ufl.ln(x)) * s.J
 
 
+def psi_tie(s: State, p: Mapping):
+    """A tie of each cell's deformation to the porosity field (not in the paper; docs/model.md,
+    "Session 17: the tie"), times J: per unit current volume tie_scale/2 ln(r)^2 with
+    r = phi_s J/(1 - phi0), the nodal solid fraction over the one the cell's own deformation
+    leaves. The incompressibility constraint holds at a node only on average over the cells
+    there; where the skeleton is damaged nothing else keeps their deformations together. r = 1
+    wherever the deformation is continuous, so the tie vanishes on resolved fields.
+    tie_scale is a number (it chooses the form): 0 drops the term, the paper's model."""
+    scale = p.get("tie_scale", 0)
+    if not isinstance(scale, (int, float)):
+        raise TypeError("tie_scale chooses the form: pass it as a number, not a Constant")
+    if scale == 0:
+        return 0
+    return scale / 2 * ufl.ln(s.phi_s * s.J / (1 - p["phi0"])) ** 2 * s.J
+
+
 def psi_polynomial(s: State, p: Mapping):
     """Polynomial double-well bulk energy of one conserved fraction (PFHub benchmark 1), times J:
     rho_s (phi_g - c_alpha)^2 (c_beta - phi_g)^2."""
@@ -282,6 +302,7 @@ _TERM_FUNCTIONS = {
     "damage": psi_damage,
     "interface": psi_interface,
     "floor": psi_floor,
+    "tie": psi_tie,
 }
 
 

@@ -171,12 +171,12 @@ def metrics(snap, scene):
 
 PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
               "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat", "dilation_split", "eta_s",
-              "phi_s_floor", "floor_scale")
+              "phi_s_floor", "floor_scale", "tie_scale")
 
 MODEL = Model(
     name="three-phase-poromechanics", fields=("u_s", "phi_g", "phi", "nu_g", "nu_l", "mu_l", "d"),
     algebraic=("phi", "nu_g", "nu_l", "mu_l", "d"),
-    terms=("mix", "elastic", "damage", "interface", "floor"), parameters=PARAMETERS,
+    terms=("mix", "elastic", "damage", "interface", "floor", "tie"), parameters=PARAMETERS,
     build=build, initial=initial, metrics=metrics, dims=(1, 2, 3), periodic_only=True,
     splits={"mech": ("u_s",), "transport": ("phi_g", "phi", "nu_g", "nu_l", "mu_l", "d")},
     columns=("cavities", "cavity_radius_mean", "cavity_spacing_mean", "packing_phi_s", "phi_g_max", "d_max"),
