@@ -21,6 +21,10 @@ from engine import collective
 SUMMARY = "summary.json"
 META = "meta.json"
 
+#: the PETSc options this process started PETSc with (the command line after '--', set by the
+#: CLI): not part of any scene, so each segment of a run records them in summary.json
+PETSC_COMMAND_LINE: list[str] = []
+
 
 def clean(obj):
     """JSON without NaN: non-finite numbers become strings, numpy scalars become Python."""

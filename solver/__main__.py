@@ -30,6 +30,8 @@ def _init_petsc(petsc_args: list[str]) -> str | None:
         said = cap.read().decode(errors="replace")
     if failure is None:
         sys.stderr.write(said)   # anything PETSc printed while starting (warnings), as it was
+        from engine import records
+        records.PETSC_COMMAND_LINE[:] = petsc_args   # recorded with each segment (summary.json)
         return None
     msg = [ln.split("PETSC ERROR:", 1)[1].strip() for ln in said.splitlines() if "PETSC ERROR:" in ln]
     body = []

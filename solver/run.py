@@ -92,7 +92,8 @@ def _start_fresh(scene, outdir, comm):
         _setup_failed(scene, outdir, comm, f"set-up of the initial state failed: {e}")
     t0 = scene.time["t0"]
     extra = {"start_totals": problem.conserved(), "fields_files": [],
-             "segments": [{"segment": 0, "t": t0, "step": 0, "ranks": comm.size, "changed": {}}]}
+             "segments": [{"segment": 0, "t": t0, "step": 0, "ranks": comm.size, "changed": {},
+                           "petsc_options": list(records.PETSC_COMMAND_LINE)}]}
     return problem, t0, scene.solver["dt0"], {}, 0, extra, 0.0
 
 
@@ -120,7 +121,8 @@ def _start_from(scene, ckpt_path, outdir, comm, progress):
              # the files of the segments before this one (a killed later attempt is replaced)
              "fields_files": [f for f in prev.get("fields_files", ["fields.xdmf"]) if _segment_of(f) < segment],
              "segments": [g for g in rec.get("segments", []) if g["segment"] < segment] +
-                         [{"segment": segment, "t": t, "step": step, "ranks": comm.size, "changed": changed}]}
+                         [{"segment": segment, "t": t, "step": step, "ranks": comm.size, "changed": changed,
+                           "petsc_options": list(records.PETSC_COMMAND_LINE)}]}
     progress.message(f"restart from {ckpt} at t = {t:.6e} (step {step}) on {comm.size} rank(s)")
     return problem, t, meta["dt"], meta["counts"], segment, extra, prev.get("wall_time", 0.0)
 

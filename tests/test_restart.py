@@ -188,11 +188,13 @@ def test_restart_refuses_physics_and_mesh_changes(small_run, change, key):
 def test_restart_numerics_recorded_per_segment(small_run, tmp_path):
     out = _copy(small_run, tmp_path / "run")
     run_cli("run", "--restart", str(out), "--set", "time.t_end=0.0003", "--set", "solver.rtol=2e-3",
-            "--quiet", timeout=60)
+            "--quiet", "--", "-ts_adapt_safety", "0.85", timeout=60)
     s = summary(out)
     assert s["status"] == "completed" and s["t_final"] == pytest.approx(3e-4)
     first, second = s["segments"]
     assert first["segment"] == 0 and first["t"] == 0.0 and first["changed"] == {}
+    # PETSc options after '--' are not in the scene: each segment records its own
+    assert first["petsc_options"] == [] and second["petsc_options"] == ["-ts_adapt_safety", "0.85"]
     assert second["segment"] == 1 and second["t"] == pytest.approx(2e-4) and second["step"] > 0
     assert second["changed"] == {"solver.rtol": [1e-3, 2e-3], "time.t_end": [2e-4, 3e-4]}
     assert s["fields_files"] == ["fields.xdmf", "fields.r1.xdmf"]
