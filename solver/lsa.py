@@ -15,16 +15,31 @@ import numpy as np  # noqa: E402
 from analysis import lsa  # noqa: E402
 
 
+def base_parameters(sc) -> dict:
+    """The scene's parameters for the LSA of its base state: in 2D/3D a plane wave along x on the
+    base state stretched by lambda_lat in each of the other dim - 1 directions (forms.uniaxial:
+    the 1D dispersion relation with those lateral stretches)."""
+    from engine import mesh as meshes
+    p = dict(sc.parameters)
+    dim = meshes.dim(sc.mesh)
+    if dim > 1:
+        p["lateral_dims"] = dim - 1
+    return p
+
+
 def single(sc, outdir: Path, quiet=False) -> dict:
+    """s(k) of the scene's base state; in 1D beside it the other potentials' and the paper's
+    printed closed form (both of the 1D model only: no lateral stretch, so not in 2D/3D)."""
     t0 = time.perf_counter()
-    p = sc.parameters
+    p = base_parameters(sc)
     exact = lsa.derived(p, sc.energy_terms, sc.potentials)
-    other = "as-printed" if sc.potentials == "derived" else "derived"
-    exact_other = lsa.derived(p, sc.energy_terms, other)
-    printed = lsa.printed_closed_form(p)
+    results = {"exact": exact}
+    if "lateral_dims" not in p:
+        other = "as-printed" if sc.potentials == "derived" else "derived"
+        results[f"exact_{other}"] = lsa.derived(p, sc.energy_terms, other)
+        results["printed_closed_form"] = lsa.printed_closed_form(p)
     wall = time.perf_counter() - t0
     outdir.mkdir(parents=True, exist_ok=True)
-    results = {"exact": exact, f"exact_{other}": exact_other, "printed_closed_form": printed}
     data = json.loads(lsa.to_json(results))
     summary = {"scene": sc.name, "parameters": p, "potentials": sc.potentials,
                "s_star": exact.s_star, "k_star": exact.k_star, "k_cutoff": exact.k_cutoff,
@@ -34,13 +49,13 @@ def single(sc, outdir: Path, quiet=False) -> dict:
                "variants": data, "wall_time": wall}
     (outdir / "lsa.json").write_text(json.dumps(summary, indent=1))
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    for r, style in ((exact, "-"), (exact_other, "--"), (printed, ":")):
+    for r, style in zip(results.values(), ("-", "--", ":")):
         k, s = np.array(r.k), np.array(r.s)
         ax.plot(k, s, style, label=f"{r.model}: s* = {r.s_star:.4g} at k* = {r.k_star:.4g}")
     ax.axhline(0, color="k", lw=0.6)
-    top = max(exact.s_star, printed.s_star, exact_other.s_star, 1.0)
+    top = max(max(r.s_star for r in results.values()), 1.0)
     ax.set_ylim(-1.2 * top, 1.3 * top)
-    ax.set_xlim(0, 2.5 * max(x.k_cutoff or x.k_star for x in (exact, exact_other, printed)))
+    ax.set_xlim(0, 2.5 * max(x.k_cutoff or x.k_star for x in results.values()))
     ax.set_xlabel("k"), ax.set_ylabel("max Re s(k)")
     ax.set_title(f"{sc.name}: {exact.classification}", fontsize=9)
     ax.legend(fontsize=7)
@@ -48,7 +63,7 @@ def single(sc, outdir: Path, quiet=False) -> dict:
     fig.savefig(outdir / "lsa.png", dpi=130)
     plt.close(fig)
     if not quiet:
-        for r in (exact, exact_other, printed):
+        for r in results.values():
             kc = f"{r.k_cutoff:.5g}" if r.k_cutoff else "-"
             size = f"{r.cavity_size_estimate:.5g}" if r.cavity_size_estimate else "-"
             print(f"{r.model:42s} s* = {r.s_star:11.5g}  k* = {r.k_star:9.5g}  k_c = {kc:>9s}  "
@@ -59,7 +74,7 @@ def single(sc, outdir: Path, quiet=False) -> dict:
 
 def phase_plane(sc, outdir: Path, chi_gs_list, quiet=False) -> dict:
     t0 = time.perf_counter()
-    D, S0, res = lsa.phase_plane(sc.parameters, sc.energy_terms, chi_gs_list, sc.potentials)
+    D, S0, res = lsa.phase_plane(base_parameters(sc), sc.energy_terms, chi_gs_list, sc.potentials)
     wall = time.perf_counter() - t0
     outdir.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6.5, 4.5))

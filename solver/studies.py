@@ -197,12 +197,8 @@ def lsa_of_scene(sc, D: float):
     """The LSA of the scene's base state at D: in 2D/3D of a plane wave along x, uniaxial with the
     base state's lateral stretch lambda_lat in each of the other directions (forms.uniaxial)."""
     from analysis import lsa
-    from engine import mesh as meshes
-    params = dict(sc.parameters, D=D)
-    dim = meshes.dim(sc.mesh)
-    if dim > 1:
-        params["lateral_dims"] = dim - 1
-    return lsa.derived(params, sc.energy_terms, sc.potentials)
+    from solver.lsa import base_parameters
+    return lsa.derived(dict(base_parameters(sc), D=D), sc.energy_terms, sc.potentials)
 
 
 def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name: str = "cavity",

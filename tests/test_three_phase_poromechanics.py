@@ -368,3 +368,36 @@ def test_skeleton_viscosity_relaxes_a_shear_mode():
     assert measured == pytest.approx(rate, rel=1e-5)       # measured: 3.3e-6 (4 x 4 and 8 x 8 Q3)
     d = pb.u.sub(6).collapse().x.array
     assert np.abs(d).max() < 1e-10                  # compressed (J < 1): nothing tensile, no damage
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: the CLI, one subprocess per scene")
+def test_lsa_command_on_the_2d_and_3d_base_states(tmp_path):
+    """`solver lsa cavity-2d / cavity-3d`: s(k) of a plane wave on the box's base state, the 1D
+    dispersion relation with lambda_lat in each of the dim - 1 lateral directions (the relation
+    test_mode_growth_on_the_isotropic_base_state checks against the solver's own growth). With
+    lambda_lat = 1 the base state is the 1D one: the same s(k) as the 1D cavity scene at the
+    box's parameters. Measured: 1D and lambda_lat = 1 s* = 4373.2 at k* = 59.64; the plane's
+    isotropic base 3955.5 at 58.91."""
+    import json
+    from analysis import lsa
+    from conftest import run_cli
+
+    def cli(*args):
+        out = tmp_path / str(len(list(tmp_path.iterdir())))
+        run_cli("lsa", *args, "--quiet", "--output", str(out), timeout=120)
+        return json.loads((out / "lsa.json").read_text())
+
+    p2 = scene.load("cavity-2d").parameters
+    flat = cli("cavity", "--set", f"Theta={p2['Theta']}", "--set", f"Lambda_d={p2['Lambda_d']}")
+    for name in ("cavity-2d", "cavity-3d"):
+        sc = scene.load(name)
+        uni = cli(name, "--set", "lambda_lat=1")
+        assert uni["s_star"] == pytest.approx(flat["s_star"], rel=1e-9)
+        assert uni["k_star"] == pytest.approx(flat["k_star"], rel=1e-9)
+        iso = cli(name)
+        dim = len(sc.mesh["cells"])
+        expected = lsa.derived({**sc.parameters, "lateral_dims": dim - 1}, sc.energy_terms)
+        assert iso["parameters"]["lateral_dims"] == dim - 1 and list(iso["variants"]) == ["exact"]
+        assert iso["s_star"] == pytest.approx(expected.s_star, rel=1e-9)
+        assert iso["k_star"] == pytest.approx(expected.k_star, rel=1e-9)
+        assert abs(iso["s_star"] / flat["s_star"] - 1) > 0.05       # the lateral stretch matters

@@ -183,6 +183,7 @@ MODEL = Model(
     elements={"u_s": ("vector", 1), "phi_g": ("scalar", 1), "phi": ("scalar", 1), "nu_g": ("scalar", 1),
               "nu_l": ("scalar", 1), "d": ("scalar", 1)},
     pinned=("u_s", "mu_l"), undrained_start=True, safe_step=True, consistent_degree=2,
+    analyses=("lsa",),           # a plane wave on the base state (solver.lsa.base_parameters)
     # the algebraic re-solve at an output: MUMPS' threshold pivoting delays so many pivots on this
     # system that it runs out of working space (INFO(1) = -9 at every output of the 32 x 32 box);
     # without pivoting it converges in one Newton iteration (measured, session 15)
