@@ -320,17 +320,58 @@ def apply_preset(data: dict, name: str) -> None:
                 target[key] = value
 
 
-def load(name_or_path: str | None = None, overrides: list[str] | None = None) -> Scene:
-    """Scene file, then its preset (the file's `preset` key or --set preset=NAME), then --set."""
-    path = resolve_path(name_or_path)
+def _read_toml(path: Path) -> dict:
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
     except UnicodeDecodeError:
         raise SceneError(f"scene: {path} is not a text (UTF-8) file; give a scene file (.toml)") from None
     except OSError as e:
         raise SceneError(f"scene: cannot read {path}: {e.strerror}") from None
+
+
+def _merge(base: dict, top: dict) -> dict:
+    """top's keys over base's, tables key by key (recursively)."""
+    out = copy.deepcopy(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
+def _inherit(data: dict, path: Path, chain: tuple = ()) -> dict:
+    """A scene file may start from another: `based_on = "NAME"` (a built-in scene or a path) takes
+    that scene's file (its own based_on resolved first), then this file's keys over it, tables
+    key by key; `unset = ["section.key", ...]` then removes keys of the base this scene does not
+    use (e.g. a parameter its model does not have). The result is an ordinary scene."""
+    base_name, unset = data.pop("based_on", None), data.pop("unset", [])
+    if base_name is None:
+        if unset:
+            raise SceneError(f"{path}: unset needs based_on (the scene whose keys it removes)")
+        return data
+    if not isinstance(base_name, str) or not isinstance(unset, list) or not all(isinstance(u, str) for u in unset):
+        raise SceneError(f"{path}: based_on is a scene name or path, unset a list of 'section.key' strings")
+    if "name" not in data:
+        raise SceneError(f"{path}: a scene based on '{base_name}' needs its own name")
+    base_path = resolve_path(base_name)
+    here = chain + (path.resolve(),)
+    if base_path.resolve() in here:
+        raise SceneError(f"{path}: based_on makes a cycle: {' -> '.join(str(p) for p in here + (base_path.resolve(),))}")
+    merged = _merge(_inherit(_read_toml(base_path), base_path, here), data)
+    for key in unset:
+        section, _, name = key.rpartition(".")
+        table = merged.get(section) if section else merged
+        if not isinstance(table, dict) or name not in table:
+            raise SceneError(f"{path}: unset '{key}': the scene it is based on ('{base_name}') has no such key")
+        del table[name]
+    return merged
+
+
+def load(name_or_path: str | None = None, overrides: list[str] | None = None) -> Scene:
+    """Scene file (after the scene it is based_on, if any), then its preset (the file's `preset`
+    key or --set preset=NAME), then --set."""
+    path = resolve_path(name_or_path)
+    data = _inherit(_read_toml(path), path)
     sets = parse_set(overrides or [])
     for key, value in sets:
         if key == "preset":

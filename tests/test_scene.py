@@ -130,3 +130,41 @@ def test_bad_presets_are_refused(presets, match):
 def test_unknown_preset_lists_the_scene_presets():
     with pytest.raises(SceneError, match="default, fast"):
         scene.load("cavity", ["preset=turbo"])
+
+
+def test_a_scene_based_on_another(tmp_path):
+    """based_on: the base scene's file, then this file's keys over it table by table; unset removes
+    keys of the base. cavity-2d-local is cavity-2d with another model and without Lambda_d: every
+    other resolved key equal, read from cavity-2d.toml itself (not through the loader)."""
+    base = tomllib.loads((scene.RUN_DIR / "cavity-2d.toml").read_text())
+    local = scene.load("cavity-2d-local").as_dict()
+    assert local["model"] == "three-phase-poromechanics-local" and "Lambda_d" not in local["parameters"]
+    for k, v in base["parameters"].items():
+        if k not in ("Lambda_d", "lambda_lat"):          # lambda_lat: an expression, resolved
+            assert local["parameters"][k] == v, k
+    for section in ("mesh", "initial", "time", "solver", "checkpoint", "metrics"):
+        for k, v in base[section].items():
+            assert local[section][k] == v, (section, k)
+    # a table key by key: one mesh key changed, the others kept; a chain of two
+    (tmp_path / "a.toml").write_text('name = "a"\nmodel = "cahn-hilliard"\nbased_on = "pfhub-1a"\n'
+                                     '[mesh]\ncells = [10, 10]\n[parameters]\nM = 2.5\n')
+    (tmp_path / "b.toml").write_text(f'name = "b"\nmodel = "cahn-hilliard"\nbased_on = "{tmp_path / "a.toml"}"\n'
+                                     '[time]\nt_end = 3.0\n')
+    pf = scene.load("pfhub-1a")
+    b = scene.load(str(tmp_path / "b.toml"))
+    assert b.name == "b" and b.mesh["cells"] == [10, 10] and b.mesh["domain"] == pf.mesh["domain"]
+    assert b.parameters["M"] == 2.5 and b.parameters["kappa"] == pf.parameters["kappa"] and b.time["t_end"] == 3.0
+
+
+@pytest.mark.parametrize("text, says", [
+    ('name = "x"\nmodel = "cahn-hilliard"\nbased_on = "no-such-scene"\n', "unknown scene 'no-such-scene'"),
+    ('name = "x"\nmodel = "cahn-hilliard"\nunset = ["parameters.M"]\n', "unset needs based_on"),
+    ('name = "x"\nmodel = "cahn-hilliard"\nbased_on = "pfhub-1a"\nunset = ["parameters.nope"]\n', "unset 'parameters.nope'"),
+    ('model = "cahn-hilliard"\nbased_on = "pfhub-1a"\n', "needs its own name"),
+    ('name = "x"\nmodel = "cahn-hilliard"\nbased_on = "SELF"\n', "cycle"),
+])
+def test_based_on_errors(tmp_path, text, says):
+    f = tmp_path / "x.toml"
+    f.write_text(text.replace("SELF", str(f)))
+    with pytest.raises(SceneError, match=says):
+        scene.load(str(f))
