@@ -340,7 +340,8 @@ def _merge(base: dict, top: dict) -> dict:
 
 
 def _inherit(data: dict, path: Path, chain: tuple = ()) -> dict:
-    """A scene file may start from another: `based_on = "NAME"` (a built-in scene or a path) takes
+    """A scene file may start from another: `based_on = "NAME"` (a built-in scene, or a path
+    relative to this file) takes
     that scene's file (its own based_on resolved first), then this file's keys over it, tables
     key by key; `unset = ["section.key", ...]` then removes keys of the base this scene does not
     use (e.g. a parameter its model does not have). The result is an ordinary scene."""
@@ -353,6 +354,8 @@ def _inherit(data: dict, path: Path, chain: tuple = ()) -> dict:
         raise SceneError(f"{path}: based_on is a scene name or path, unset a list of 'section.key' strings")
     if "name" not in data:
         raise SceneError(f"{path}: a scene based on '{base_name}' needs its own name")
+    if (base_name.endswith(".toml") or "/" in base_name) and not Path(base_name).is_absolute():
+        base_name = str(path.parent / base_name)          # a path: relative to this file
     base_path = resolve_path(base_name)
     here = chain + (path.resolve(),)
     if base_path.resolve() in here:

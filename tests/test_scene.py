@@ -148,7 +148,7 @@ def test_a_scene_based_on_another(tmp_path):
     # a table key by key: one mesh key changed, the others kept; a chain of two
     (tmp_path / "a.toml").write_text('name = "a"\nmodel = "cahn-hilliard"\nbased_on = "pfhub-1a"\n'
                                      '[mesh]\ncells = [10, 10]\n[parameters]\nM = 2.5\n')
-    (tmp_path / "b.toml").write_text(f'name = "b"\nmodel = "cahn-hilliard"\nbased_on = "{tmp_path / "a.toml"}"\n'
+    (tmp_path / "b.toml").write_text('name = "b"\nmodel = "cahn-hilliard"\nbased_on = "a.toml"\n'   # beside it
                                      '[time]\nt_end = 3.0\n')
     pf = scene.load("pfhub-1a")
     b = scene.load(str(tmp_path / "b.toml"))
