@@ -341,10 +341,10 @@ def _merge(base: dict, top: dict) -> dict:
 
 def _inherit(data: dict, path: Path, chain: tuple = ()) -> dict:
     """A scene file may start from another: `based_on = "NAME"` (a built-in scene, or a path
-    relative to this file) takes
-    that scene's file (its own based_on resolved first), then this file's keys over it, tables
-    key by key; `unset = ["section.key", ...]` then removes keys of the base this scene does not
-    use (e.g. a parameter its model does not have). The result is an ordinary scene."""
+    relative to this file) takes that scene's file (its own based_on resolved first), then this
+    file's keys over it, tables key by key; `unset = ["section.key", ...]` then removes keys of
+    the base this scene does not use (e.g. a parameter its model does not have). The result is
+    an ordinary scene."""
     base_name, unset = data.pop("based_on", None), data.pop("unset", [])
     if base_name is None:
         if unset:
