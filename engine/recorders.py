@@ -15,6 +15,31 @@ from engine import checkpoint, collective, metrics, output, records
 from engine.errors import IOFailure
 
 
+def reset_peak_memory() -> bool:
+    """Start this process's peak resident memory (VmHWM) afresh, so that a run in a process that
+    ran others before (a study's members) records its own peak: Linux's /proc/self/clear_refs
+    "5". False where that is not possible (then the peak is the process's since it started)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def peak_memory_mib() -> float:
+    """Peak resident memory of this process in MiB since reset_peak_memory (VmHWM of
+    /proc/self/status; elsewhere getrusage's ru_maxrss, the peak since the process started)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # Linux: KiB
+
+
 class Monitor:
     """PETSc's own monitors (-ts_monitor ...) on accepted steps."""
 
@@ -223,7 +248,7 @@ class Summary:
         start = ex["start_totals"]
         drift = {k: (totals[k] - start[k]) / max(abs(start[k]), 1e-300) for k in totals}
         now = time.perf_counter()
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # MiB (Linux: KiB)
+        rss = peak_memory_mib()
         data = dict(self.header)
         data.update({
             "status": status or "running", "reason": state.reason if status else None,

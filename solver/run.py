@@ -70,6 +70,7 @@ def run(scene: Scene, outdir: Path, restart: str | None = None, quiet: bool = Fa
     """Run a scene; returns the exit status (0 completed, 1 failed, 128+signal interrupted)."""
     outdir = Path(outdir).resolve()
     wall0 = time.perf_counter()
+    recorders.reset_peak_memory()     # summary.json's peak memory is this run's, not the process's
     lock = OutputLock(outdir, comm)
     try:
         return _run(scene, outdir, restart, quiet, comm, wall0)

@@ -100,3 +100,32 @@ def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
     p = run_cli(*base, "--set", "time.t_end=0.0003", check=False)
     assert p.returncode == 2 and "D=2/seed=001" in p.stderr and "time.t_end" in p.stderr, p.stderr
     assert summary(out / "D=2" / "seed=001")["t_final"] == first["t_final"]      # nothing ran
+
+
+def test_each_member_records_its_own_peak_memory(tmp_path):
+    """Members of a study run one after another in one process. summary.json's peak memory is
+    the run's own: a process that held 800 MiB before a small run (and gave it back) must not
+    report it as that run's peak (getrusage's ru_maxrss, the process's lifetime peak, did)."""
+    import mmap
+    import resource
+
+    from mpi4py import MPI
+
+    from engine import scene as scenes
+    from engine.recorders import peak_memory_mib
+    from solver.run import run
+    # 800 MiB resident, then given back: mapped directly (memory from malloc stays with the
+    # process once PETSc is initialised: measured)
+    block = mmap.mmap(-1, 800 * 2 ** 20)
+    pages = np.frombuffer(block, dtype=np.uint8)
+    pages[::4096] = 1
+    assert peak_memory_mib() > 800
+    del pages
+    block.close()
+    lifetime = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    assert lifetime > 800
+    sc = scenes.load("gas-liquid", ["mesh.cells=200", "initial.grid=200", "Gamma1=1e-3",
+                                    "time.t_end=0.01", "time.outputs=4"])
+    assert run(sc, tmp_path / "small", quiet=True, comm=MPI.COMM_SELF) == 0
+    peak = summary(tmp_path / "small")["peak_memory_mib"]["max_rank"]
+    assert 50 < peak < 700, peak            # the small run's own (~200 MiB), not the 800 before it
