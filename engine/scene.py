@@ -390,29 +390,56 @@ def load(name_or_path: str | None = None, overrides: list[str] | None = None) ->
     return sc
 
 
-#: Memory of a run, fitted to the peak RSS (getrusage ru_maxrss) of 1-rank cavity runs
-#: (three-phase: 5 fields, P1, PETSc LU; 3 steps and the final checkpoint):
-#:     1e3 cells (5e3 unknowns): 154 MiB;  1e5 (5e5): 936 MiB;  1e6 (5e6): 7.75 GiB.
-#: Slope between 1e5 and 1e6: 1630 bytes per unknown; intercept (the interpreter, dolfinx,
-#: PETSc, the JIT-compiled forms): 158 MiB, the same as the 1e3-cell run.
-BYTES_PER_UNKNOWN = 1630
+#: Memory of a run: BASE_BYTES + BYTES_PER_NONZERO x the nonzeros of its Jacobian (nonzeros(scene)),
+#: the matrix and what its factorisation holds. Fitted to the peak RSS of 1-rank 1D cavity runs
+#: (three-phase: 5 fields, P1, PETSc LU, 15 nonzeros per row): 1e3 cells: 154 MiB; 1e5: 936 MiB;
+#: 1e6: 7.75 GiB; slope 1630 bytes per unknown, 109 per nonzero; intercept (the interpreter,
+#: dolfinx, PETSc, the JIT-compiled forms) 158 MiB. Against other measured runs (1 rank; tested in
+#: tests/test_validation.py): cavity-2d 8 x 8 to 32 x 32 (MUMPS) 1.06-1.12 times the peak, 48 x 48
+#: 1.02-1.37; cavity-3d 0.56-0.67 (the 3D factorisation fills more); pfhub-1a (fieldsplit) 0.39-0.63.
+BYTES_PER_NONZERO = 1630 / 15
 BASE_BYTES = 158 * 2 ** 20
 
 
-def unknowns(scene) -> int:
-    """Number of unknowns: cells (the product over directions if mesh.cells is a list [nx, ny, ...])
-    x degree^dim x the model's fields."""
+def _field_counts(scene) -> list[tuple[int, int]]:
+    """(unknowns, stencil) per field: its nodes (per direction cells x its degree, + 1 where not
+    periodic) x components, and the nodes a node of it reaches, (2 degree + 1)^dim."""
+    model = MODELS[scene.model]
     dims = meshes.cells(scene.mesh)     # an int is the number of cells in every direction
-    n = 1
-    for c in dims:
-        n *= c
-    return n * int(scene.mesh["degree"]) ** len(dims) * len(MODELS[scene.model].fields)
+    per = meshes.periodic(scene.mesh)
+    per = per if len(per) == len(dims) else [per[0]] * len(dims)
+    out = []
+    for name in model.fields:
+        degree = int(scene.mesh["degree"]) + model.elements.get(name, ("scalar", 0))[1]
+        nodes = 1
+        for c, p in zip(dims, per):
+            nodes *= c * degree + (0 if p else 1)
+        out.append((nodes * model.components(name, len(dims)), (2 * degree + 1) ** len(dims)))
+    return out
+
+
+def unknowns(scene) -> int:
+    """Number of unknowns: per field its nodes on the mesh (mesh.cells per direction, the field's
+    degree: mesh.degree + the model's offset) x its components, summed."""
+    return sum(n for n, _ in _field_counts(scene))
+
+
+def nonzeros(scene) -> int:
+    """The Jacobian's nonzeros as if every unknown reached a vertex's stencil of every field's
+    components (every field coupled to every other): an upper bound, 1.67 times the assembled
+    count on the 8 x 8 cavity-2d box, 2.1 times on 6 x 4 compaction-2d."""
+    counts = _field_counts(scene)
+    dim = len(meshes.cells(scene.mesh))
+    row = sum(st * MODELS[scene.model].components(f, dim)
+              for f, (_, st) in zip(MODELS[scene.model].fields, counts))
+    return unknowns(scene) * row
 
 
 def _memory_terms(scene) -> dict:
     """Estimated bytes by the key that causes them: {key: (bytes, how)}."""
-    init, n = scene.initial, unknowns(scene)
-    terms = {"mesh.cells": (BYTES_PER_UNKNOWN * n, f"{n:,} unknowns x {BYTES_PER_UNKNOWN} bytes")}
+    init, n, nz = scene.initial, unknowns(scene), nonzeros(scene)
+    terms = {"mesh.cells": (int(BYTES_PER_NONZERO * nz),
+                            f"{n:,} unknowns, {nz:,} Jacobian nonzeros x {BYTES_PER_NONZERO:.0f} bytes")}
     if init["spectrum"] == "white":   # the perturbation on its grid: a few float arrays
         n_axes = len(init["axes"] or range(meshes.dim(scene.mesh)))
         terms["initial.grid"] = (64 * init["grid"] ** n_axes, f"initial.grid = {init['grid']:,} points per direction")
@@ -424,7 +451,7 @@ def _memory_terms(scene) -> dict:
 
 def estimate_memory(scene) -> int:
     """Estimated peak memory of a run of the scene in bytes (all ranks together):
-    BASE_BYTES + BYTES_PER_UNKNOWN x unknowns(scene) + the initial perturbation and output times."""
+    BASE_BYTES + BYTES_PER_NONZERO x nonzeros(scene) + the initial perturbation and output times."""
     return BASE_BYTES + sum(b for b, _ in _memory_terms(scene).values())
 
 

@@ -117,21 +117,56 @@ def test_cli_bad_expression(tmp_path, expr):
     assert not out.exists()
 
 
-# ---- 11: memory estimate from the number of unknowns
+# ---- 11: memory estimate from the number of unknowns and the Jacobian's nonzeros
 
-def test_unknowns_int_and_list():
+def test_unknowns_by_hand():
     s = scene.load("cavity")
-    assert scene.unknowns(s) == 1000 * 5           # cells x degree^1 x fields (three-phase: 5)
-    s.mesh["cells"], s.mesh["degree"] = [10, 20], 2
-    assert scene.unknowns(s) == 200 * 4 * 5         # cells nx*ny x degree^2 x fields
+    assert scene.unknowns(s) == 1000 * 5           # periodic: cells x degree x fields (three-phase: 5)
     g = scene.load("gas-liquid", ["mesh.cells=300", "mesh.degree=3"])
     assert scene.unknowns(g) == 300 * 3 * 2
+    # cavity-2d, 32 x 32 periodic, mesh.degree 2: u_s (2 components), phi_g, phi, nu_g, nu_l, d at
+    # degree 3 (96 nodes per side), mu_l at degree 2 (64)
+    assert scene.unknowns(scene.load("cavity-2d")) == 2 * 96 ** 2 + 5 * 96 ** 2 + 64 ** 2
 
 
-def test_estimate_grows_with_unknowns():
-    small, big = scene.load("cavity"), scene.load("cavity", ["mesh.cells=100000"])
-    d = scene.estimate_memory(big) - scene.estimate_memory(small)
-    assert d == (100000 - 1000) * 5 * scene.BYTES_PER_UNKNOWN
+@serial_only
+@pytest.mark.parametrize("name, sets", [("cavity-2d", ["mesh.cells=[8, 8]"]),      # periodic
+                                        ("compaction-2d", ["mesh.cells=[6, 4]"]),  # faces, no period
+                                        ("pfhub-1a", ["mesh.cells=[10, 10]"])])
+def test_unknowns_are_dolfinx_s(name, sets):
+    """The count the estimate uses is the built problem's: its space's dofs less the periodic
+    constraint's slaves."""
+    from mpi4py import MPI
+
+    from engine.problem import build
+    sc = scene.load(name, sets)
+    p = build(sc, MPI.COMM_WORLD)
+    im = p.V.dofmap.index_map
+    assert scene.unknowns(sc) == im.size_global * p.V.dofmap.index_map_bs - len(p.mpc.slaves)
+
+
+#: peak resident memory of 1-rank runs on this machine (summary.json peak_memory_mib, a fresh
+#: process each): the estimate must stay within a factor of 3 below and 1.5 above them
+MEASURED_MIB = [
+    ("cavity", ["mesh.cells=100000"], 936),                 # the fit's own (session 4)
+    ("cavity-2d", ["mesh.cells=[8, 8]"], 290),             # /var/tmp/s15/box8
+    ("cavity-2d", ["mesh.cells=[20, 20]", "mesh.domain=[[0.0, 0.078125], [0.0, 0.078125]]"], 1103),
+    ("cavity-2d", [], 2611),                               # the D = 2 study's first members
+    ("cavity-2d", ["mesh.cells=[48, 48]"], 4458),           # session 16, D = 5 on 48 x 48
+    ("cavity-3d", ["mesh.cells=[4, 4, 4]"], 905),           # the 3D test's box
+    ("cavity-3d", [], 6582),                               # session 17, 8 x 8 x 8
+    ("pfhub-1a", [], 524),                                 # README, PFHub 1a cost
+    ("pfhub-1a", ["mesh.cells=[700, 700]"], 5.1 * 1024),    # README, strong scaling
+]
+
+
+@pytest.mark.parametrize("name, sets, mib", MEASURED_MIB)
+def test_estimate_against_measured_peaks(name, sets, mib, monkeypatch):
+    """(The old estimate, 1630 bytes per unknown of cells x degree^dim x fields, gave 0.08 of the
+    default cavity-2d box's peak and 0.03 of cavity-3d's.)"""
+    monkeypatch.setattr(scene, "available_memory", lambda: 10 ** 18)
+    est = scene.estimate_memory(scene.load(name, sets)) / 2 ** 20
+    assert mib / 3 < est < 1.5 * mib, (est, mib)
 
 
 def test_huge_mesh_refused():
