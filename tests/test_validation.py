@@ -163,7 +163,7 @@ MEASURED_MIB = [
 @pytest.mark.parametrize("name, sets, mib", MEASURED_MIB)
 def test_estimate_against_measured_peaks(name, sets, mib, monkeypatch):
     """(The old estimate, 1630 bytes per unknown of cells x degree^dim x fields, gave 0.08 of the
-    default cavity-2d box's peak and 0.03 of cavity-3d's.)"""
+    default cavity-2d box's peak and 0.025 of cavity-3d's.)"""
     monkeypatch.setattr(scene, "available_memory", lambda: 10 ** 18)
     est = scene.estimate_memory(scene.load(name, sets)) / 2 ** 20
     assert mib / 3 < est < 1.5 * mib, (est, mib)
