@@ -108,7 +108,7 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
                 code = run(sc, out, quiet=True, comm=sub)
                 status = "completed" if code == 0 else f"exit {code}"
             except RunFailure as e:
-                status = f"failed: {e}"
+                code, status = 1, f"failed: {e}"
         s = records.read_summary(out) or {}
         row = {"member": name, "status": s.get("status", status), "wall_time": s.get("wall_time"),
                "steps": s.get("steps"), "metrics": (s.get("metrics") or [{}])[-1], "output": str(out)}
@@ -116,6 +116,8 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
             rows.append(row)
             if not quiet:
                 print(f"[{time.perf_counter() - t0:7.1f} s] {name}: {status}", flush=True)
+        if not status.endswith("(kept)") and code >= 128:   # interrupted (SIGTERM, SIGINT): the
+            break                                             # study stops; a re-run resumes it
     sub.Free()
     gathered = comm.allgather(rows)
     if comm.rank == 0:

@@ -129,3 +129,23 @@ def test_each_member_records_its_own_peak_memory(tmp_path):
     assert run(sc, tmp_path / "small", quiet=True, comm=MPI.COMM_SELF) == 0
     peak = summary(tmp_path / "small")["peak_memory_mib"]["max_rank"]
     assert 50 < peak < 700, peak            # the small run's own (~200 MiB), not the 800 before it
+
+
+def test_an_interrupted_member_stops_the_study(tmp_path, monkeypatch):
+    """SIGTERM to a study ends its running member (exit 143, checkpoint kept) and must end the
+    study too, not start the next member (session 19: seed 8 was stopped and seed 9 began)."""
+    from mpi4py import MPI
+
+    import solver.run
+    from engine import scene as scenes
+    from solver.studies import run_members
+    calls = []
+
+    def interrupted(sc, out, quiet=False, comm=None):
+        calls.append(out)
+        return 143
+    monkeypatch.setattr(solver.run, "run", interrupted)
+    members = [(f"m{i}", scenes.load("gas-liquid", [f"initial.seed={i + 1}"])) for i in range(3)]
+    rows = run_members(members, tmp_path, comm=MPI.COMM_SELF, quiet=True)
+    assert len(calls) == 1 and [r["member"] for r in rows] == ["m0"]
+    assert rows[0]["status"] == "exit 143"
