@@ -395,7 +395,7 @@ def load(name_or_path: str | None = None, overrides: list[str] | None = None) ->
 #: (three-phase: 5 fields, P1, PETSc LU, 15 nonzeros per row): 1e3 cells: 154 MiB; 1e5: 936 MiB;
 #: 1e6: 7.75 GiB; slope 1630 bytes per unknown, 109 per nonzero; intercept (the interpreter,
 #: dolfinx, PETSc, the JIT-compiled forms) 158 MiB. Against other measured runs (1 rank; tested in
-#: tests/test_validation.py): cavity-2d 8 x 8 to 32 x 32 (MUMPS) 1.06-1.12 times the peak, 48 x 48
+#: tests/test_validation.py): cavity-2d 8 x 8 to 32 x 32 (MUMPS) 1.06-1.12 times the peak, 64 x 64 0.95, 48 x 48
 #: 1.02-1.37; cavity-3d 0.56-0.67 (the 3D factorisation fills more); pfhub-1a (fieldsplit) 0.39-0.63.
 BYTES_PER_NONZERO = 1630 / 15
 BASE_BYTES = 158 * 2 ** 20

@@ -104,31 +104,34 @@ def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
 
 def test_each_member_records_its_own_peak_memory(tmp_path):
     """Members of a study run one after another in one process. summary.json's peak memory is
-    the run's own: a process that held 800 MiB before a small run (and gave it back) must not
-    report it as that run's peak (getrusage's ru_maxrss, the process's lifetime peak, did)."""
+    the run's own: a process that held 800 MiB more before a small run (and gave it back) must
+    not report it as that run's peak (getrusage's ru_maxrss, the process's lifetime peak, did)."""
     import mmap
     import resource
 
     from mpi4py import MPI
 
     from engine import scene as scenes
-    from engine.recorders import peak_memory_mib
     from solver.run import run
-    # 800 MiB resident, then given back: mapped directly (memory from malloc stays with the
-    # process once PETSc is initialised: measured)
+
+    def resident():
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024.0
+    base = resident()              # what this process holds already (the tests before this one)
+    # 800 MiB more, then given back: mapped directly (memory from malloc stays with the process
+    # once PETSc is initialised: measured)
     block = mmap.mmap(-1, 800 * 2 ** 20)
     pages = np.frombuffer(block, dtype=np.uint8)
     pages[::4096] = 1
-    assert peak_memory_mib() > 800
+    assert resident() > base + 790
     del pages
     block.close()
-    lifetime = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    assert lifetime > 800
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0 > base + 790
     sc = scenes.load("gas-liquid", ["mesh.cells=200", "initial.grid=200", "Gamma1=1e-3",
                                     "time.t_end=0.01", "time.outputs=4"])
     assert run(sc, tmp_path / "small", quiet=True, comm=MPI.COMM_SELF) == 0
     peak = summary(tmp_path / "small")["peak_memory_mib"]["max_rank"]
-    assert 50 < peak < 700, peak            # the small run's own (~200 MiB), not the 800 before it
+    assert base - 50 < peak < base + 500, (peak, base)   # the small run's own, not the 800 MiB
 
 
 def test_an_interrupted_member_stops_the_study(tmp_path, monkeypatch):

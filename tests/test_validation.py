@@ -153,6 +153,7 @@ MEASURED_MIB = [
     ("cavity-2d", ["mesh.cells=[20, 20]", "mesh.domain=[[0.0, 0.078125], [0.0, 0.078125]]"], 1103),
     ("cavity-2d", [], 2611),                               # the D = 2 study's first members
     ("cavity-2d", ["mesh.cells=[48, 48]"], 4458),           # session 16, D = 5 on 48 x 48
+    ("cavity-2d", ["mesh.cells=[64, 64]", "mesh.domain=[[0.0, 0.25], [0.0, 0.25]]"], 11228),  # session 19
     ("cavity-3d", ["mesh.cells=[4, 4, 4]"], 905),           # the 3D test's box
     ("cavity-3d", [], 6582),                               # session 17, 8 x 8 x 8
     ("pfhub-1a", [], 524),                                 # README, PFHub 1a cost
