@@ -432,7 +432,7 @@ def nonzeros(scene) -> int:
     dim = len(meshes.cells(scene.mesh))
     row = sum(st * MODELS[scene.model].components(f, dim)
               for f, (_, st) in zip(MODELS[scene.model].fields, counts))
-    return unknowns(scene) * row
+    return sum(n for n, _ in counts) * row
 
 
 def _memory_terms(scene) -> dict:
