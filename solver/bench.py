@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -70,13 +71,18 @@ def accuracy(scene_name: str, times, overrides, outdir: Path | None, ranks_per_r
                                                         f"solver.atol={tol}", f"solver.order={order}",
                                                         f"mesh.degree={degree}"])))
     model = MODELS[members[0][1].model]
-    rows = run_members(members, outdir, ranks_per_run, comm, quiet)
+    rows = {r["member"]: r for r in run_members(members, outdir, ranks_per_run, comm, quiet)}
     if comm.rank != 0:
         return 0
+    ref_status = rows.get("reference", {}).get("status", "not run")
+    if ref_status != "completed":      # every error is against it: no table without it
+        print(f"bench accuracy: the reference run did not complete ({ref_status}); no table written. "
+              f"Re-running the same command resumes it from {outdir / 'reference'}", file=sys.stderr)
+        return 1
     ref_dir = outdir / "reference"
     table = []
-    for (name, sc), r in zip(members, rows):
-        if r["status"] != "completed":
+    for name, sc in members:
+        if rows.get(name, {}).get("status") != "completed":     # failed, interrupted or not reached
             continue
         for t in times:
             row = {"variant": name, "cells": sc.mesh["cells"], "degree": sc.mesh["degree"],
