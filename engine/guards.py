@@ -85,6 +85,46 @@ class DtFloor:
         return None
 
 
+class Crawl:
+    """A step that collapses and stays collapsed: `steps` consecutive steps each shorter than
+    ratio times the largest of the last `window` accepted ones (solver.crawl_ratio; 0: off).
+    Such a run advances, but at a rate that would take thousands of times its steps so far
+    (session 19: cavity-2d D = 5 at dt 1e-9 to 1e-11 after steps of 1e-6, for hours); it fails
+    with where it is changing, its checkpoint kept. A step that ends on an output time (the
+    stepper shortens it to land there) neither counts nor resets the count, so dense outputs
+    are not a collapse. The accepted steps come from the free-energy record (one row per
+    accepted step), so a restart remembers them."""
+
+    def __init__(self, ratio: float, steps: int = 50, window: int = 500, output_times=()):
+        self.ratio, self.steps, self.window, self.count = ratio, steps, window, 0
+        self.output_times = np.asarray(sorted(output_times), dtype=float)
+
+    def start(self, state):
+        t = [r[0] for r in state.extra.get("free_energy", [])][-(self.window + 1):]
+        self.dts = [b - a for a, b in zip(t, t[1:]) if b > a]
+
+    def check(self, state):
+        dt = state.t - state.t_prev
+        largest = max(self.dts[-self.window:], default=0.0)
+        if self.output_times.size and np.min(np.abs(self.output_times - state.t)) <= 1e-12 * max(1.0, state.t):
+            return None
+        if not self.ratio or dt >= self.ratio * largest:
+            self.count = 0
+            return None
+        self.count += 1
+        if self.count >= self.steps:
+            raise RunFailure(f"time step collapsed: {self.steps} consecutive steps shorter than solver.crawl_ratio "
+                             f"= {self.ratio:g} times the largest of the last {self.window} ({largest:.3e}; this "
+                             f"one {dt:.3e}) at t = {state.t:.6e} (step {state.ts.getStepNumber()}): the run would "
+                             f"crawl; {bounds.fastest(state.problem, state.x, state.x_prev, dt)}; "
+                             f"{bounds.describe(bounds.minima(state.problem))}")
+        return None
+
+    def accepted(self, state):
+        self.dts.append(state.t - state.t_prev)
+        del self.dts[:-self.window]
+
+
 class Steady:
     """Stop when max |d/dt| over the evolving fields falls below tol (time.steady_tol)."""
 

@@ -104,6 +104,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "solver": {"ts_type": (str, "bdf", None), "order": (int, 2, _open(0, 7)),
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
+               "crawl_ratio": (float, 1e-4, (lambda v: 0 <= v < 1, "in [0, 1) (0: no collapse guard)")),
                "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
                "linear": (str, "direct", None), "jacobian": (str, "fresh", None),
                "refresh_its": (int, 8, _gt(0)), "project_bounds": (bool, True, None),

@@ -23,6 +23,9 @@ from engine.scene import Scene
 BOUND_RETRIES = 12
 #: consecutive accepted steps at solver.dt_min after which a run is declared stuck
 FLOOR_STEPS = 20
+#: consecutive steps below solver.crawl_ratio x the largest of the last CRAWL_WINDOW accepted
+#: ones after which a run is declared collapsed (engine.guards.Crawl)
+CRAWL_STEPS, CRAWL_WINDOW = 50, 500
 
 
 class OutputLock:
@@ -162,6 +165,7 @@ def _run(scene, outdir, restart, quiet, comm, wall0) -> int:
         guards.Signals(),
         guards.Bounds(BOUND_RETRIES),
         guards.DtFloor(scene.solver["dt_min"], FLOOR_STEPS),
+        guards.Crawl(scene.solver["crawl_ratio"], CRAWL_STEPS, CRAWL_WINDOW, scene.output_times()),
         recorders.Monitor(),
         recorders.EnergyLog(outdir / "free_energy.csv"),
         recorders.Outputs(writer, scene.output_times(), summary, fresh=fresh),

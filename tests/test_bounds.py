@@ -144,3 +144,41 @@ def test_dt_floor_stops_with_the_fastest_change(strip):
     msg = str(err.value)
     assert "time step stuck at solver.dt_min = 1e-12 for 3 steps" in msg and "(step 7)" in msg, msg
     assert "fastest change u_s at x = (0.500000, 0.250000)" in msg and "min phi_s = " in msg, msg
+
+
+def test_crawl_stops_a_collapsed_step_with_the_fastest_change(strip):
+    """engine.guards.Crawl: `steps` consecutive steps each below ratio x the largest of the last
+    accepted ones fail the run, naming the collapse, the step and the fastest unknown; one step
+    at the ratio resets the count; the accepted steps are seeded from the free-energy record
+    (a restart); a step landing on an output time is not counted; ratio 0 is off."""
+    from types import SimpleNamespace
+    from engine.errors import RunFailure
+    from engine.guards import Crawl
+    before, after = _two_states(strip)
+    history = {"free_energy": [[0.0, 1.0], [1e-6, 0.9], [3e-6, 0.8], [4e-6, 0.7]]}   # largest step 2e-6
+    state = SimpleNamespace(problem=strip, x=after, x_prev=before, t=4e-6 + 1e-10, t_prev=4e-6, extra=history,
+                            ts=SimpleNamespace(getStepNumber=lambda: 9))
+    guard = Crawl(1e-3, steps=3, window=10, output_times=[5e-6])
+    guard.start(state)
+    assert guard.check(state) is None and guard.check(state) is None
+    state.t = 4e-6 + 2e-9                           # = 1e-3 x 2e-6: not shorter, the count starts again
+    assert guard.check(state) is None
+    state.t = 4e-6 + 1e-10
+    assert guard.check(state) is None and guard.check(state) is None
+    state.t_prev, state.t = 5e-6 - 1e-10, 5e-6      # lands on an output time: neither counted nor reset
+    assert guard.check(state) is None
+    state.t_prev, state.t = 4e-6, 4e-6 + 1e-10
+    with pytest.raises(RunFailure) as err:
+        guard.check(state)
+    msg = str(err.value)
+    assert "time step collapsed: 3 consecutive steps shorter than solver.crawl_ratio = 0.001" in msg, msg
+    assert "(2.000e-06; this one 1.000e-10)" in msg and "(step 9)" in msg, msg
+    assert "fastest change u_s at x = (0.500000, 0.250000)" in msg and "min phi_s = " in msg, msg
+    # the window forgets: after ten accepted steps of 1e-10 the largest is 1e-10, no collapse
+    for _ in range(10):
+        guard.accepted(state)
+    guard.count = 0
+    assert all(guard.check(state) is None for _ in range(5))
+    off = Crawl(0.0, steps=1, window=10)
+    off.start(state)
+    assert off.check(state) is None

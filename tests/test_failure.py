@@ -64,6 +64,26 @@ def test_sigterm_checkpoints_and_restarts(tmp_path):
     assert abs(s["conserved"]["relative_drift"]["gas"]) < 1e-10
 
 
+def test_a_collapsed_step_fails_the_run_and_keeps_its_checkpoint(tmp_path, monkeypatch):
+    """The collapse guard is wired into the run: with solver.crawl_ratio = 0.99 and a count of
+    one, the first step shorter than 0.99 of the largest before it (every run has one: a
+    rejected step is retried shorter) fails the run with that reason, a checkpoint and finite
+    fields; with crawl_ratio = 0 the same run completes."""
+    import solver.run
+    from engine import scene as scenes
+    monkeypatch.setattr(solver.run, "CRAWL_STEPS", 1)
+    sc = scenes.load("gas-liquid", [*(a for a in SMALL[1::2]), "solver.crawl_ratio=0.99"])
+    assert solver.run.run(sc, tmp_path / "on", quiet=True) == 1
+    s = summary(tmp_path / "on")
+    assert s["status"] == "failed" and "time step collapsed: 1 consecutive steps" in s["reason"], s["reason"]
+    assert "checkpoint of the last good state" in s["reason"]
+    assert records.read_meta(checkpoint.locate(tmp_path / "on"))["t"] <= s["t_final"]
+    with h5py.File(tmp_path / "on" / "fields.h5") as f:
+        assert all(np.all(np.isfinite(ds[:])) for name in f["Function"] for ds in f["Function"][name].values())
+    sc = scenes.load("gas-liquid", [*(a for a in SMALL[1::2]), "solver.crawl_ratio=0"])
+    assert solver.run.run(sc, tmp_path / "off", quiet=True) == 0
+
+
 def test_max_steps_stops_with_a_checkpoint_and_continues(tmp_path):
     """solver.max_steps ends a run early with status 'stopped' (exit 0) and a checkpoint of
     that state; a restart with a larger limit finishes the run."""
