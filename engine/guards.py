@@ -67,6 +67,13 @@ class Bounds:
         return None
 
 
+def _where_changing(state) -> str:
+    """The fastest-changing unknown over the step just taken and the bounded quantities' minima:
+    what a stuck or collapsed run's failure says about where it is."""
+    return (f"{bounds.fastest(state.problem, state.x, state.x_prev, state.t - state.t_prev)}; "
+            f"{bounds.describe(bounds.minima(state.problem))}")
+
+
 class DtFloor:
     """The adaptor accepts steps at solver.dt_min whatever their error: a run that keeps
     needing them is resolving a singularity it cannot pass (a crawl, not progress)."""
@@ -79,9 +86,7 @@ class DtFloor:
         if self.count >= self.steps:
             raise RunFailure(f"time step stuck at solver.dt_min = {self.dt_min:g} for {self.steps} steps at "
                              f"t = {state.t:.6e} (step {state.ts.getStepNumber()}): the solution changes faster "
-                             f"than any step resolves; "
-                             f"{bounds.fastest(state.problem, state.x, state.x_prev, state.t - state.t_prev)}; "
-                             f"{bounds.describe(bounds.minima(state.problem))}")
+                             f"than any step resolves; {_where_changing(state)}")
         return None
 
 
@@ -116,8 +121,7 @@ class Crawl:
             raise RunFailure(f"time step collapsed: {self.steps} consecutive steps shorter than solver.crawl_ratio "
                              f"= {self.ratio:g} times the largest of the last {self.window} ({largest:.3e}; this "
                              f"one {dt:.3e}) at t = {state.t:.6e} (step {state.ts.getStepNumber()}): the run would "
-                             f"crawl; {bounds.fastest(state.problem, state.x, state.x_prev, dt)}; "
-                             f"{bounds.describe(bounds.minima(state.problem))}")
+                             f"crawl; {_where_changing(state)}")
         return None
 
     def accepted(self, state):
