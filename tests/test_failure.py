@@ -72,7 +72,7 @@ def test_a_collapsed_step_fails_the_run_and_keeps_its_checkpoint(tmp_path, monke
     import solver.run
     from engine import scene as scenes
     monkeypatch.setattr(solver.run, "CRAWL_STEPS", 1)
-    sc = scenes.load("gas-liquid", [*(a for a in SMALL[1::2]), "solver.crawl_ratio=0.99"])
+    sc = scenes.load("gas-liquid", [*SMALL[1::2], "solver.crawl_ratio=0.99"])
     assert solver.run.run(sc, tmp_path / "on", quiet=True) == 1
     s = summary(tmp_path / "on")
     assert s["status"] == "failed" and "time step collapsed: 1 consecutive steps" in s["reason"], s["reason"]
@@ -80,7 +80,7 @@ def test_a_collapsed_step_fails_the_run_and_keeps_its_checkpoint(tmp_path, monke
     assert records.read_meta(checkpoint.locate(tmp_path / "on"))["t"] <= s["t_final"]
     with h5py.File(tmp_path / "on" / "fields.h5") as f:
         assert all(np.all(np.isfinite(ds[:])) for name in f["Function"] for ds in f["Function"][name].values())
-    sc = scenes.load("gas-liquid", [*(a for a in SMALL[1::2]), "solver.crawl_ratio=0"])
+    sc = scenes.load("gas-liquid", [*SMALL[1::2], "solver.crawl_ratio=0"])
     assert solver.run.run(sc, tmp_path / "off", quiet=True) == 0
 
 
