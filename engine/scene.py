@@ -65,6 +65,8 @@ PARAMETERS = {
     "lambda_lat": (_gt(0), "lateral principal stretch of the compressed base state (1: uniaxial)"),
     "dilation_split": ((lambda v: v in (0, 1), "0 or 1"), "0: Tang's tension/compression split (the paper's); 1: its tensile "
                        "part weighted by the dilation (forms.energy.dilation_weight)"),
+    "dilation_band": ((lambda v: 0 <= v <= 0.5, "in [0, 0.5]"), "width in c = lambda^2 above 1 over which the dilation weight's "
+                      "log P takes in a principal value smoothly (forms.energy.band_correction; 0: exact)"),
     "eta_s": (_ge(0), "viscosity of the skeleton eta_s (Kelvin-Voigt: eta_s sym grad v_s in its stress; "
                       "0: the paper's)"),
     # cavity-2d/3d (not in the paper): the floor of the solid fraction in a cavity (forms.energy.psi_floor)
@@ -719,11 +721,11 @@ def _evaluate_all(expressions: dict, values: dict) -> dict:
 
 #: Parameters added after runs were stored, with the value that reproduces the physics those runs
 #: had without them: a checkpoint written before a model gained one restarts with this value.
-NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0, "eta_s": 0.0, "phi_s_floor": 0.0, "floor_scale": 0.0, "tie_scale": 0.0}
+NEUTRAL = {"lambda_lat": 1.0, "dilation_split": 0.0, "dilation_band": 0.0, "eta_s": 0.0, "phi_s_floor": 0.0, "floor_scale": 0.0, "tie_scale": 0.0}
 
 #: parameters that choose between forms (branches taken when the forms are built): handed to the
 #: forms as numbers, every other parameter as a dolfinx Constant (a Constant is always truthy)
-SWITCHES = frozenset({"dilation_split", "tie_scale"})
+SWITCHES = frozenset({"dilation_split", "dilation_band", "tie_scale"})
 
 
 def upgrade_stored(stored: dict) -> list[str]:

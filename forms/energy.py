@@ -189,28 +189,65 @@ def tensile_product(C):
         two_up, ufl.det(C) / c_min, c_max)))
 
 
-def dilation_weight(log_J2, log_P):
+def band_correction(c, band):
+    """ln(c) (1 - sigma((c - 1)/band)) for 1 < c < 1 + band, 0 elsewhere, sigma(s) = s^2 (3 - 2s):
+    subtracted from ln max(c, 1) it leaves ell(c) = ln(c) sigma((c - 1)/band), which is C^1 at
+    c = 1 and equals ln c from 1 + band on (the tensile log of one principal value, smoothed)."""
+    s = (c - 1) / band
+    inside = ufl.And(ufl.gt(c, 1), ufl.lt(c, 1 + band))
+    return ufl.conditional(inside, ufl.ln(c) * (1 - s**2 * (3 - 2 * s)), 0)
+
+
+def principal_values(C):
+    """All principal values of a symmetric n x n C (n <= 3), closed forms: (largest, smallest) and,
+    in 3D, the middle one tr C - largest - smallest."""
+    n = ufl.shape(C)[0]
+    if n == 1:
+        return (C[0, 0],)
+    if n == 2:
+        root = ufl.sqrt((C[0, 0] - C[1, 1]) ** 2 + 4 * C[0, 1] ** 2 + 1e-300)
+        return (ufl.tr(C) + root) / 2, (ufl.tr(C) - root) / 2
+    c_max, c_min = _extreme_eigenvalues(C)
+    return c_max, ufl.tr(C) - c_max - c_min, c_min
+
+
+def dilation_weight(log_J2, log_P, clip=False):
     """omega = t^2 (3 - 2 t), t = log J^2 / log P (P: tensile_product), 0 for J <= 1: the share of
     the principal (Tang) tension W+ that is tension of the packing (not in the paper; docs/model.md).
     Grains separate only where the skeleton dilates: a stretch balanced by compression across it
     (J <= 1) keeps them in contact, omega = 0; with no compressed direction t = 1, omega = 1, so
-    the uniaxial (1D) and all-tensile states keep the paper's split. omega'(0) = omega'(1) = 0: C^1."""
+    the uniaxial (1D) and all-tensile states keep the paper's split. omega'(0) = omega'(1) = 0: C^1.
+    clip: t = min(t, 1), for a log P smoothed below its value (dilation_band; C^1 as omega'(1) = 0)."""
     dilated = ufl.gt(log_J2, 0)
-    t = ufl.conditional(dilated, log_J2, 0) / ufl.conditional(dilated, log_P, 1)   # log P >= log J^2
+    if clip:                                    # t = 1 wherever log P <= log J^2 (also at round-off)
+        below = ufl.gt(log_P, log_J2)
+        t = ufl.conditional(dilated, ufl.conditional(below, log_J2 / ufl.conditional(below, log_P, 1), 1), 0)
+    else:
+        t = ufl.conditional(dilated, log_J2, 0) / ufl.conditional(dilated, log_P, 1)   # log P >= log J^2
     return t**2 * (3 - 2 * t)
 
 
 def tension_compression(s: State, p: Mapping):
     """(W+, W-): W_el at the tensile and compressive stretches (Tang et al. split); with the
-    parameter dilation_split = 1 the tensile part weighted by dilation_weight (W+ + W- = W_el)."""
+    parameter dilation_split = 1 the tensile part weighted by dilation_weight (W+ + W- = W_el).
+    dilation_band > 0 smooths log P where a principal value crosses 1 (band_correction): in 3D a
+    middle one crossing 1 between a tensile and a compressed one is otherwise a kink of t, a jump
+    of the stress (docs/model.md, "Session 21"); 0 (the default) keeps log P exact."""
+    band = p.get("dilation_band", 0)
+    if not isinstance(band, (int, float)):      # it chooses the form, as dilation_split does
+        raise TypeError("dilation_band chooses the form: pass it as a number, not a Constant")
     if s.stretches is None:
         S_plus, S_minus = shear_split(s.C)
         log_J2, log_P = ufl.ln(ufl.det(s.C)), ufl.ln(tensile_product(s.C))
+        values = principal_values(s.C) if band else ()
     else:
         S_plus = sum(_h(_plus(lam) ** 2) for lam in s.stretches)
         S_minus = sum(_h(_minus(lam) ** 2) for lam in s.stretches)
         log_J2 = 2 * sum(ufl.ln(lam) for lam in s.stretches)
         log_P = 2 * sum(ufl.ln(_plus(lam)) for lam in s.stretches)
+        values = [lam**2 for lam in s.stretches] if band else ()
+    if band:
+        log_P = log_P - sum(band_correction(c, band) for c in values)
     W_plus = strain_energy(S_plus, _plus(s.J), p)
     W_minus = strain_energy(S_minus, _minus(s.J), p)
     switch = p.get("dilation_split", 0)
@@ -218,7 +255,7 @@ def tension_compression(s: State, p: Mapping):
         raise TypeError("dilation_split chooses the form: pass it as a number, not a Constant")
     if not switch:                              # Tang's split as printed (the paper's)
         return W_plus, W_minus
-    omega = dilation_weight(log_J2, log_P)
+    omega = dilation_weight(log_J2, log_P, clip=bool(band))
     return omega * W_plus, W_minus + (1 - omega) * W_plus
 
 

@@ -170,7 +170,8 @@ def metrics(snap, scene):
 
 
 PARAMETERS = ("phi0", "phi_star", "S0", "Theta", "Mr", "D", "varsigma", "chi_gl", "chi_gs",
-              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat", "dilation_split", "eta_s",
+              "Gamma1", "Gamma2", "Gamma3", "kappa_c", "Lambda_d", "lambda_lat", "dilation_split", "dilation_band",
+              "eta_s",
               "phi_s_floor", "floor_scale", "tie_scale")
 
 MODEL = Model(
