@@ -141,8 +141,7 @@ def shear_split(C):
         up = ufl.gt(A[0, 0], 0)
         return ufl.conditional(up, whole, zero), ufl.conditional(up, zero, whole)
     if n == 2:
-        root = ufl.sqrt((C[0, 0] - C[1, 1]) ** 2 + 4 * C[0, 1] ** 2 + 1e-300)
-        c_hi, c_lo = (ufl.tr(C) + root) / 2, (ufl.tr(C) - root) / 2
+        c_hi, c_lo = principal_values(C)
         straddle = ufl.lt(ufl.det(A), 0)
         up = ufl.gt(ufl.tr(A), 0)
         plus = ufl.conditional(straddle, _h(c_hi), ufl.conditional(up, whole, zero))
@@ -178,8 +177,7 @@ def tensile_product(C):
     if n == 1:
         return ufl.conditional(ufl.gt(A[0, 0], 0), C[0, 0], one)
     if n == 2:
-        root = ufl.sqrt((C[0, 0] - C[1, 1]) ** 2 + 4 * C[0, 1] ** 2 + 1e-300)
-        c_hi = (ufl.tr(C) + root) / 2
+        c_hi = principal_values(C)[0]
         return ufl.conditional(ufl.lt(ufl.det(A), 0), c_hi,
                                ufl.conditional(ufl.gt(ufl.tr(A), 0), ufl.det(C), one))
     if n != 3:
