@@ -22,28 +22,43 @@ def minima(problem) -> dict:
     return out
 
 
+def largest(problem, values: np.ndarray) -> tuple[float, str, tuple]:
+    """(value, field, node coordinates) of the largest of `values` (one per owned entry of the
+    state vector), over all ranks; (-1, "", ()) for no unknowns. Collective."""
+    best = (-1.0, "", ())
+    for i, name in enumerate(problem.model.fields):
+        V, parent = problem.W.sub(i).collapse()        # collective: on every rank, every field
+        dofs = problem.field_dofs(name)
+        dofs = dofs[dofs < values.size]
+        if not dofs.size:
+            continue
+        k = int(np.argmax(values[dofs]))
+        if values[dofs[k]] > best[0]:
+            parent, bs = np.asarray(parent), V.dofmap.index_map_bs
+            j = int(np.flatnonzero(parent == dofs[k])[0])
+            coords = V.tabulate_dof_coordinates()[j // bs, : V.mesh.geometry.dim]
+            best = (float(values[dofs[k]]), name, tuple(float(c) for c in coords))
+    return max(problem.comm.allgather(best), key=lambda b: b[0])
+
+
 def fastest(problem, x, x_prev, dt: float) -> str:
     """The unknown that changed fastest over a step of length dt (x_prev to x, owned entries of
     the state vectors): its field, |change|/dt and the node, as a sentence (the whole run's)."""
     n = problem.n_owned()
     change = np.abs(x.getArray(readonly=True)[:n] - x_prev.getArray(readonly=True)[:n])
-    best = (-1.0, "", ())
-    for i, name in enumerate(problem.model.fields):
-        V, parent = problem.W.sub(i).collapse()        # collective: on every rank, every field
-        dofs = problem.field_dofs(name)
-        dofs = dofs[dofs < n]
-        if not dofs.size:
-            continue
-        k = int(np.argmax(change[dofs]))
-        if change[dofs[k]] > best[0]:
-            parent, bs = np.asarray(parent), V.dofmap.index_map_bs
-            j = int(np.flatnonzero(parent == dofs[k])[0])
-            coords = V.tabulate_dof_coordinates()[j // bs, : V.mesh.geometry.dim]
-            best = (float(change[dofs[k]]), name, tuple(float(c) for c in coords))
-    rate, name, coords = max(problem.comm.allgather(best), key=lambda b: b[0])
+    rate, name, coords = largest(problem, change)
     if rate < 0:
         return "no unknowns"
     return f"fastest change {name} at {where(coords)} ({rate / dt:.3e} per unit time)"
+
+
+def largest_residual(problem, F) -> str:
+    """The largest entry of a residual vector F (owned entries): its field, value and node."""
+    values = np.abs(F.getArray(readonly=True)[: problem.n_owned()])
+    value, name, coords = largest(problem, np.nan_to_num(values, nan=np.inf))
+    if value < 0:
+        return "no unknowns"
+    return f"largest residual {name} at {where(coords)} ({value:.3e})"
 
 
 def where(coords) -> str:

@@ -7,7 +7,7 @@ import signal
 import numpy as np
 from mpi4py import MPI
 
-from engine import bounds
+from engine import bounds, stepping
 from engine.loop import Retry, RunFailure, Stop, evolving_dofs, restore
 
 
@@ -71,7 +71,7 @@ def _where_changing(state) -> str:
     """The fastest-changing unknown over the step just taken and the bounded quantities' minima:
     what a stuck or collapsed run's failure says about where it is."""
     return (f"{bounds.fastest(state.problem, state.x, state.x_prev, state.t - state.t_prev)}; "
-            f"{bounds.describe(bounds.minima(state.problem))}")
+            f"{bounds.describe(bounds.minima(state.problem))}{stepping.newton_failure(state.problem)}")
 
 
 class DtFloor:

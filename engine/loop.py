@@ -97,7 +97,7 @@ def _step(state: RunState) -> None:
         raise RunFailure(f"time stepping failed ({_ts_reason(reason)}: {ts.getStepRejections()} rejected steps, "
                          f"{ts.getSNESFailures()} Newton failures) after t = {state.t:.6e}, step "
                          f"{ts.getStepNumber()}, last dt tried {ts.getTimeStep():.3e}; "
-                         f"state there: {bounds.describe(bounds.minima(problem))}")
+                         f"state there: {bounds.describe(bounds.minima(problem))}{stepping.newton_failure(problem)}")
     problem.set_state(state.x)
 
 

@@ -49,6 +49,7 @@ class Problem:
     outputs: dict = field(default_factory=dict)   # name -> (Function, Expression)
     positivity: dict = field(default_factory=dict)  # name -> (Function, Expression), must stay > 0
     assemblies: dict = field(default_factory=lambda: {"residual": 0, "jacobian": 0})
+    newton: object = None                   # stepping.NewtonWitness of the current TS: where Newton failed
     _algebraic: tuple | None = None
     _undrained: tuple | None = None
     _keep: list = field(default_factory=list)     # compiled forms and PETSc objects of the solvers above

@@ -161,6 +161,7 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     set_fieldsplits(problem, ts.getSNES().getKSP().getPC())
     if s["jacobian"] != "fresh":
         FactorReuse(problem, ts, A, s["jacobian"], max_its=s["refresh_its"])
+    problem.newton = NewtonWitness(problem, ts)
     checks = []
     if problem.model.bounds and s["project_bounds"]:
         checks.append(projected_step(problem))
@@ -237,6 +238,46 @@ class FactorReuse:
                 self.want = True
         elif fnorm > self.rate * last:
             self.want = True
+
+
+class NewtonWitness:
+    """Where the last failed Newton solve stopped: its iterations, |F| and the largest entry of
+    its last residual (field, node). Keeps a copy of the latest residual (one vector copy per
+    iteration); the description is made once per failure, when the next solve starts or when
+    asked (report), so a run that fails or collapses can say which unknown Newton could not
+    bring down (session 20's 3D stall: u_s at one node on the damage front)."""
+
+    def __init__(self, problem, ts):
+        self.problem, self.ts = problem, ts
+        self.failures = ts.getSNESFailures()
+        self.F, self.its, self.fnorm, self.t, self.dt = None, 0, 0.0, 0.0, 0.0
+        self.failed = ""
+        ts.getSNES().setMonitor(self._monitor)
+
+    def _monitor(self, snes, its, fnorm) -> None:
+        if its == 0:
+            self.report()                              # the solve before this one, if it failed
+            self.t, self.dt = self.ts.getTime(), self.ts.getTimeStep()
+        F = snes.getFunction()[0]
+        if self.F is None:
+            self.F = F.duplicate()
+        F.copy(self.F)
+        self.its, self.fnorm = its, fnorm
+
+    def report(self) -> str:
+        """The last failed Newton solve, described ("" if none failed). Collective."""
+        if self.ts.getSNESFailures() > self.failures and self.F is not None:
+            self.failures = self.ts.getSNESFailures()
+            self.failed = (f"the last failed Newton solve (from t = {self.t:.6e}, dt {self.dt:.3e}) stopped "
+                           f"after {self.its} iterations at |F| = {self.fnorm:.3e}, "
+                           f"{bounds.largest_residual(self.problem, self.F)}")
+        return self.failed
+
+
+def newton_failure(problem) -> str:
+    """"; " and where the last failed Newton solve stopped, or "" (none failed, or no TS)."""
+    text = problem.newton.report() if problem.newton is not None else ""
+    return f"; {text}" if text else ""
 
 
 def projected_step(problem):

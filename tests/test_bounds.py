@@ -109,6 +109,22 @@ def _two_states(strip):
     return before, after
 
 
+def test_largest_residual_is_named_and_placed(strip):
+    """bounds.largest_residual (what a failed Newton solve reports): the field and node of the
+    largest |entry|, the sign ignored; a NaN entry is the largest (inf) at its node."""
+    before, after = _two_states(strip)
+    F = before.copy()
+    F.axpy(-1.0, after)                          # -1e-3 in u_s at (0.5, H), -1e-4 in phi at (0.25, 0)
+    said = bounds.largest_residual(strip, F)
+    assert said == "largest residual u_s at x = (0.500000, 0.250000) (1.000e-03)", said
+    a = F.getArray()
+    phi_dofs = strip.field_dofs("phi")
+    k = int(phi_dofs[np.argmax(np.abs(a[phi_dofs]))])
+    a[k] = np.nan
+    said = bounds.largest_residual(strip, F)
+    assert said == "largest residual phi at x = (0.250000, 0.000000) (inf)", said
+
+
 def test_fastest_change_is_named_and_placed(strip):
     before, after = _two_states(strip)
     said = bounds.fastest(strip, after, before, 1e-2)

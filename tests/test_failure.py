@@ -26,6 +26,9 @@ def test_failed_run_reports_and_keeps_checkpoint(tmp_path):
     assert p.returncode == 1
     s = summary(out)
     assert s["status"] == "failed" and "DIVERGED_STEP_REJECTED" in s["reason"] and "t = " in s["reason"]
+    # where Newton stopped: the last failed solve's iterations, |F| and its largest residual
+    assert "the last failed Newton solve (from t = 0.000000e+00, dt " in s["reason"], s["reason"]
+    assert " iterations at |F| = " in s["reason"] and ", largest residual phi_g at x = " in s["reason"]
     ckpt = checkpoint.locate(out)
     assert records.read_meta(ckpt)["t"] == 0.0
     with h5py.File(out / "fields.h5") as f:
