@@ -117,10 +117,10 @@ def test_largest_residual_is_named_and_placed(strip):
     F.axpy(-1.0, after)                          # -1e-3 in u_s at (0.5, H), -1e-4 in phi at (0.25, 0)
     said = bounds.largest_residual(strip, F)
     assert said == "largest residual u_s at x = (0.500000, 0.250000) (1.000e-03)", said
-    a = F.getArray()
+    a = F.getArray()                             # owned entries (on the rank that owns the node)
     phi_dofs = strip.field_dofs("phi")
-    k = int(phi_dofs[np.argmax(np.abs(a[phi_dofs]))])
-    a[k] = np.nan
+    phi_dofs = phi_dofs[phi_dofs < a.size]
+    a[phi_dofs[np.abs(a[phi_dofs]) > 0]] = np.nan
     said = bounds.largest_residual(strip, F)
     assert said == "largest residual phi at x = (0.250000, 0.000000) (inf)", said
 
