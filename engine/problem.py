@@ -26,6 +26,21 @@ from engine import mesh as meshes
 from engine.scene import SWITCHES, Scene
 from forms.models import MODELS, Forms, Model
 
+# How long (s) a process waits for a kernel another process is compiling into the shared JIT cache.
+# FFCx's default, 10 s, is shorter than one cavity-2d/3d Jacobian takes to compile: the members of a
+# study run side by side (--ranks-per-run) on a cold cache failed with a JIT TimeoutError.
+JIT_TIMEOUT = 1800
+
+
+def compile_form(f):
+    """dolfinx.fem.form with JIT_TIMEOUT (the other JIT options as dolfinx resolves them)."""
+    return dolfinx.fem.form(f, jit_options={"timeout": JIT_TIMEOUT})
+
+
+def compile_expression(e, V):
+    """dolfinx.fem.Expression of e at V's interpolation points, with JIT_TIMEOUT."""
+    return dolfinx.fem.Expression(e, V.element.interpolation_points(), jit_options={"timeout": JIT_TIMEOUT})
+
 
 @dataclass
 class Problem:
@@ -144,8 +159,8 @@ class Problem:
         mumps: MUMPS controls of its factorisation, {"cntl_1": 0.0, "icntl_7": 5, ...}, set on this
         solver's factor only (the options database would carry them to every later solver)."""
         W = self.W
-        Rf = dolfinx.fem.form(R)
-        Jf = dolfinx.fem.form(ufl.derivative(R, self.u, ufl.TrialFunction(W)))
+        Rf = compile_form(R)
+        Jf = compile_form(ufl.derivative(R, self.u, ufl.TrialFunction(W)))
         F, A = self.create_vector(), dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0)
 
         def fun(snes, x, F):
@@ -321,15 +336,15 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     problem = Problem(
         scene=scene, model=model, mesh=mesh, W=W, mpc=mpc, u=u, u_t=u_t, shift=shift, time=time,
         constants={**constants, "drained": provided["drained"]}, forms=forms,
-        residual=dolfinx.fem.form(forms.residual), jacobian=dolfinx.fem.form(jac),
-        energy=dolfinx.fem.form(forms.energy),
-        totals={k: dolfinx.fem.form(f) for k, f in forms.totals.items()},
+        residual=compile_form(forms.residual), jacobian=compile_form(jac),
+        energy=compile_form(forms.energy),
+        totals={k: compile_form(f) for k, f in forms.totals.items()},
         sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps], bcs=bcs)
 
     V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))    # outputs at the vertices (XDMF)
     for name, expr in forms.outputs.items():
         fn = dolfinx.fem.Function(V1, name=name)
-        problem.outputs[name] = (fn, dolfinx.fem.Expression(expr, V1.element.interpolation_points()))
+        problem.outputs[name] = (fn, compile_expression(expr, V1))
     # bounds at every node of the unknowns (of the highest-degree element: where the nodal rule
     # evaluates), cell by cell: a discontinuous space, because a quantity of a gradient (det(I -
     # grad u_s)) differs between the cells that share a node, and a continuous interpolant keeps
@@ -341,7 +356,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
                                                            discontinuous=True))
     for name, expr in forms.positive.items():
         fn = dolfinx.fem.Function(Vk, name=name)
-        problem.positivity[name] = (fn, dolfinx.fem.Expression(expr, Vk.element.interpolation_points()))
+        problem.positivity[name] = (fn, compile_expression(expr, Vk))
     return problem
 
 

@@ -173,6 +173,10 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--set-at", nargs=2, action="append", default=[], metavar=("D", "KEY=VALUE"),
                     help="cavity-size: override for the members at that D only (after --set), e.g. each D's "
                          "window of outputs: --set-at 5 time.output_from=9e-5")
+    st.add_argument("--seeds", type=int, nargs="+", metavar="SEED",
+                    help="cavity-size: run only these of the seeds 1..members (e.g. to share a study between "
+                         "invocations into one --output; the same command without --seeds then keeps them "
+                         "and tabulates all)")
     st.add_argument("--keep-failed", action="store_true",
                     help="cavity-size: do not run again the members that failed before (they are counted as failed)")
     _set_of_runs_options(st, "output/cavity-size")
@@ -309,11 +313,11 @@ def main(argv=None) -> int:
                                                     args.output, args.ranks_per_run, args.quiet))
         if args.command == "study":
             return checked_then(lambda: studies.check_kept(
-                studies.cavity_size_members(args.D, args.members, args.set, args.scene, args.set_at),
+                studies.cavity_size_members(args.D, args.members, args.set, args.scene, args.set_at, args.seeds),
                 studies.cavity_size_outdir(args.scene, args.output), args.keep_failed),
                                 lambda: studies.cavity_size(
                 args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet,
-                scene_name=args.scene, keep_failed=args.keep_failed, set_at=args.set_at))
+                scene_name=args.scene, keep_failed=args.keep_failed, set_at=args.set_at, seeds=args.seeds))
         def check_sweep():
             spec, members = studies.load_sweep(args.sweep, args.set)
             studies.check_kept(members, studies.sweep_outdir(spec, args.output))

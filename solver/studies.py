@@ -204,10 +204,17 @@ def lsa_of_scene(sc, D: float):
 
 
 def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name: str = "cavity",
-                        set_at=()) -> list[tuple[str, scenes.Scene]]:
-    """The members of the cavity-size study: (name, scene) for each D and seed 1..n_members, with
-    the overrides and then those of set_at [(D, "key=value"), ...] that name this D (a D that is
-    not one of D_list is refused: its settings would apply to nothing)."""
+                        set_at=(), seeds=None) -> list[tuple[str, scenes.Scene]]:
+    """The members of the cavity-size study: (name, scene) for each D and seed 1..n_members (only
+    those of `seeds` if given, e.g. to share a study between invocations), with the overrides and
+    then those of set_at [(D, "key=value"), ...] that name this D (a D that is not one of D_list
+    is refused: its settings would apply to nothing)."""
+    if seeds is not None:
+        wrong = sorted({s for s in seeds if not 1 <= s <= n_members})
+        if wrong or not seeds:
+            raise scenes.SceneError(f"--seeds: {', '.join(map(str, wrong)) or 'none given'}: the seeds of "
+                                    f"--members {n_members} are 1 to {n_members}")
+    chosen = sorted(set(seeds)) if seeds is not None else range(1, n_members + 1)
     at = {}
     for D, item in set_at:
         try:
@@ -221,7 +228,7 @@ def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name
     members = []
     for D in D_list:
         extra = next((v for k, v in at.items() if math.isclose(k, D, rel_tol=1e-12)), [])
-        for seed in range(1, n_members + 1):
+        for seed in chosen:
             sc = scenes.load(scene_name, list(overrides) + extra + [f"D={D}", f"initial.seed={seed}"])
             members.append((f"D={D:g}/seed={seed:03d}", sc))
     return members
@@ -229,19 +236,20 @@ def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name
 
 def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
                 quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity", keep_failed: bool = False,
-                set_at=()) -> int:
+                set_at=(), seeds=None) -> int:
     """Section "Characteristic Cavity Size": for each D an ensemble of seeded runs of the cavity
     scene `scene_name` (cavity, cavity-2d, cavity-3d); cavity count, width (in 2D/3D the
     equivalent diameter) and spacing (in 2D/3D the mean nearest-neighbour distance of the
     centroids) at formation (the first output with a cavity) and at the final time, in 2D/3D the
     aspect ratio and circularity, aggregated over the completed members (the failed ones counted:
     keep_failed does not run them again), against the LSA's pi/k*. set_at: per-D overrides
-    (cavity_size_members), e.g. each D's window of outputs around its formation."""
+    (cavity_size_members), e.g. each D's window of outputs around its formation. seeds: run and
+    tabulate only those; the same command without it then keeps them and tabulates all."""
     import numpy as np
 
     from engine import mesh as meshes
     outdir = cavity_size_outdir(scene_name, outdir)
-    members = cavity_size_members(D_list, n_members, overrides, scene_name, set_at)
+    members = cavity_size_members(D_list, n_members, overrides, scene_name, set_at, seeds)
     rows = run_members(members, outdir, ranks_per_run, comm, quiet, keep_failed=keep_failed)
     code = 0 if all(r["status"] == "completed" for r in rows) else 1
     if comm.rank != 0:

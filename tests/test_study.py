@@ -86,6 +86,45 @@ def test_set_at_applies_to_its_D_only():
         studies.cavity_size_members([2.0], 1, [], "cavity-2d", [("2", "time.output_from=1e-4")])
 
 
+def test_every_kernel_waits_for_a_compile_in_another_process(monkeypatch):
+    """Members side by side (--ranks-per-run 1) on a cold JIT cache: one process compiles a kernel,
+    the others wait for it in FFCx's get_cached_module, for at most its `timeout` seconds. FFCx's
+    default, 10 s, is shorter than a cavity-2d Jacobian takes to compile (the D = 1.5 study died
+    of a TimeoutError): every form and expression a problem compiles must wait longer."""
+    import ffcx.codegeneration.jit as ffcx_jit
+
+    from engine import scene
+    from engine.problem import build
+    waits = []
+    original = ffcx_jit.get_cached_module
+
+    def recording(module_name, object_names, cache_dir, timeout):
+        waits.append((module_name.split("_")[1], timeout))
+        return original(module_name, object_names, cache_dir, timeout)
+    monkeypatch.setattr(ffcx_jit, "get_cached_module", recording)
+    build(scene.load("cavity", ["mesh.cells=16"]))
+    kinds = {k for k, _ in waits}
+    assert kinds == {"forms", "expressions"} and len(waits) >= 6
+    short = [w for w in waits if w[1] < 600]
+    assert not short, f"{len(short)} of {len(waits)} kernels wait less than 600 s: {short[:3]}"
+
+
+def test_seeds_select_members_of_the_same_ensemble():
+    """--seeds runs a part of the ensemble: the same members (names, seeds, settings) as the full
+    study, so a later full invocation into the same --output keeps them; seeds outside
+    1..members are refused."""
+    from engine.scene import SceneError
+    from solver import studies
+    full = dict((n, sc) for n, sc in studies.cavity_size_members([2.0, 5.0], 4, [], "cavity-2d"))
+    part = studies.cavity_size_members([2.0, 5.0], 4, [], "cavity-2d", seeds=[4, 2, 2])
+    assert [n for n, _ in part] == ["D=2/seed=002", "D=2/seed=004", "D=5/seed=002", "D=5/seed=004"]
+    for n, sc in part:
+        assert sc.as_dict() == full[n].as_dict() and sc.initial["seed"] == int(n[-3:])
+    for bad in ([0], [5], [3, 7], []):
+        with pytest.raises(SceneError, match="--seeds"):
+            studies.cavity_size_members([2.0], 4, [], "cavity-2d", seeds=bad)
+
+
 def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
     """A study resumed into its directory keeps its completed members unrun; one that completed
     with other settings (here another t_end) is refused before anything runs, naming the member
