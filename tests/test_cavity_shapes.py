@@ -207,6 +207,32 @@ def test_3d_rotated_ellipsoid():
     assert periodic_distance(s["centroid"], centre) < 1 / 24
 
 
+def test_3d_joins_across_every_face_pair():
+    """A ball centred on the box's corner lies in eight pieces, one in each corner: one region,
+    joined across the x, y and z faces, its centroid the corner and its volume 4/3 pi r^3; a
+    second ball at the centre is a second region sqrt(3)/2 away (minimum image); a tube along z
+    winds around along z only."""
+    r, n = 0.2, 24
+    corner, centre = np.zeros(3), np.full(3, 0.5)
+
+    def ball(c):
+        return lambda x: (image(x, c, (1, 1, 1)) ** 2).sum(axis=1) <= r ** 2
+    snap = snapshot(lambda x: ball(corner)(x) | ball(centre)(x), cells=(n,) * 3, lengths=(1, 1, 1))
+    ss = sorted(shapes(snap), key=lambda s: periodic_distance(s["centroid"], corner))
+    assert len(ss) == 2 and not any(s["spanning"] for s in ss)
+    assert periodic_distance(ss[0]["centroid"], corner) < 1e-9
+    assert periodic_distance(ss[1]["centroid"], centre) < 1e-9
+    for s in ss:
+        assert s["size"] == pytest.approx(4 / 3 * np.pi * r ** 3, rel=0.08)
+        assert s["aspect"] == pytest.approx(1.0, abs=1e-9)
+    nn = nearest_neighbour_distances([s["centroid"] for s in ss], snap.domain, snap.periodic)
+    assert nn == pytest.approx([np.sqrt(3) / 2] * 2)
+    tube = snapshot(lambda x: (image(x, corner, (1, 1, 1))[:, :2] ** 2).sum(axis=1) <= r ** 2,
+                    cells=(n,) * 3, lengths=(1, 1, 1))
+    (s,) = shapes(tube)
+    assert s["spanning"] and s["wraps"] == [False, False, True]
+
+
 def test_model_metrics_two_discs():
     """three-phase-poromechanics metrics: two cavities 0.4 apart across x = 0 (0.6 in the box),
     round; the existing keys kept; JSON without NaN."""
