@@ -234,6 +234,17 @@ def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name
     return members
 
 
+def tally(rows, names) -> tuple[int, int, int]:
+    """(completed, failed, unfinished) of the members `names`, from run_members' rows: failed is a
+    run that stopped on its own with an error (status failed, exit 1); unfinished one that was
+    interrupted (SIGTERM: a re-run continues it), stopped at solver.max_steps, or not reached
+    (a study stops at its first interrupted member)."""
+    status = {r["member"]: str(r["status"]) for r in rows}
+    completed = sum(1 for n in names if status.get(n) == "completed")
+    failed = sum(1 for n in names if status.get(n, "").startswith("failed") or status.get(n) == "exit 1")
+    return completed, failed, len(names) - completed - failed
+
+
 def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
                 quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity", keep_failed: bool = False,
                 set_at=(), seeds=None) -> int:
@@ -264,8 +275,9 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         formed = [_formation(r["output"]) for r in done]
         n = np.array([m.get("cavities", 0) for m in ms], dtype=float)
         stability = lsa_of_scene(base, D)
-        failed = sum(1 for m in rows if m["member"].startswith(f"D={D:g}/") and m["status"] != "completed")
-        row = {"D": D, "members": len(ms), "failed": failed, "cavities_mean": n.mean() if n.size else float("nan"),
+        _, failed, unfinished = tally(rows, [name for name, _ in members if name.startswith(f"D={D:g}/")])
+        row = {"D": D, "members": len(ms), "failed": failed, "unfinished": unfinished,
+               "cavities_mean": n.mean() if n.size else float("nan"),
                "cavities_std": n.std() if n.size else float("nan")}
         sizes = {"width": (size_key, factor), "spacing": ("cavity_spacing_mean", 1.0)}
         for key, (metric, f) in sizes.items():

@@ -40,7 +40,7 @@ def test_cavity_size_study_1d_aggregates_its_members(tmp_path):
         finals.append(s["metrics"][-1])
         first = [e for e in s["metrics"] if e["cavities"] > 0]
         formed.append(first[0])
-    assert row["members"] == 2 and row["formed"] == 2 and row["failed"] == 0
+    assert row["members"] == 2 and row["formed"] == 2 and row["failed"] == 0 and row["unfinished"] == 0
     assert row["cavities_mean"] == pytest.approx(np.mean([f["cavities"] for f in finals]))
     assert row["width_mean"] == pytest.approx(np.mean([f["cavity_width_mean"] for f in finals]))
     assert row["formation_t_mean"] == pytest.approx(np.mean([f["t"] for f in formed]))
@@ -171,6 +171,20 @@ def test_each_member_records_its_own_peak_memory(tmp_path):
     assert run(sc, tmp_path / "small", quiet=True, comm=MPI.COMM_SELF) == 0
     peak = summary(tmp_path / "small")["peak_memory_mib"]["max_rank"]
     assert base - 50 < peak < base + 500, (peak, base)   # the small run's own, not the 800 MiB
+
+
+def test_the_table_tells_failed_from_unfinished():
+    """A member that failed on its own counts as failed; one interrupted (a re-run continues it),
+    stopped at max_steps, left running by kill -9, or never reached (the study stops at the
+    first interrupted member) as unfinished: session 21's table counted an interrupted seed as
+    failed."""
+    from solver.studies import tally
+    names = [f"D=2/seed={i:03d}" for i in range(1, 9)]
+    statuses = ["completed", "failed", "exit 1", "interrupted", "stopped", "running", "exit 143"]
+    rows = [{"member": n, "status": st} for n, st in zip(names, statuses)]   # seed 8: not reached
+    rows.append({"member": "D=5/seed=001", "status": "failed"})
+    assert tally(rows, names) == (1, 2, 5)
+    assert tally(rows, ["D=5/seed=001"]) == (0, 1, 0)
 
 
 def test_an_interrupted_member_stops_the_study(tmp_path, monkeypatch):
