@@ -68,6 +68,18 @@ def test_cavity_size_study_2d_uses_the_plane_base_state(tmp_path):
     expected = lsa.derived({**p, "lateral_dims": 1}, scene.load("cavity-2d").energy_terms).cavity_size_estimate
     assert row["lsa_pi_over_kstar"] == pytest.approx(expected, rel=1e-9)
     assert abs(row["lsa_pi_over_kstar"] / 0.05268 - 1) > 0.01
+    # bench/formation_times.py reads the study: the seed's amplitudes in the box's unstable waves
+    # (at D = 2: |k| = 50.3 and the diagonals' 71.1 lie below the cut-off), no cavity by 1e-4
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    subprocess.run([sys.executable, str(root / "bench" / "formation_times.py"), str(out)], check=True,
+                   capture_output=True, cwd=root)
+    (r,) = list(csv.DictReader(open(out / "formation_times.csv")))
+    assert r["member"] == "D=2/seed=001" and r["waves"] == "(0,1);(1,-1);(1,0);(1,1)"
+    assert float(r["A"]) > 0 and r["t_f"] == "nan"
 
 
 def test_set_at_applies_to_its_D_only():
