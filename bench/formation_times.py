@@ -8,7 +8,10 @@ solver.studies.lsa_of_scene), A their largest, and the first output with a cavit
 forms lies in (previous output, that output]). Per D the least-squares s of t_f against ln A,
 beside the LSA's s at those wave numbers. Members without a cavity are listed, not fitted.
 
-    run/env python3 bench/formation_times.py STUDY_DIR [--output CSV]
+    run/env python3 bench/formation_times.py STUDY_DIR [MEMBER_DIR ...] [--output CSV]
+
+A MEMBER_DIR (a run's directory, e.g. a member continued by --restart to a later t_end) replaces
+the study's member of the same D and seed.
 """
 from __future__ import annotations
 
@@ -41,7 +44,8 @@ def member(path: Path) -> dict:
     ks = [2 * np.pi * np.linalg.norm(np.asarray(w) / lengths) for w in waves]
     ms = [m for m in s.get("metrics") or [] if m["t"] > 0]
     i = next((j for j, m in enumerate(ms) if m.get("cavities", 0) > 0), None)
-    return {"member": f"{path.parent.name}/{path.name}", "D": sc.parameters["D"], "seed": sc.initial["seed"],
+    return {"member": f"D={sc.parameters['D']:g}/seed={sc.initial['seed']:03d}", "path": str(path),
+            "D": sc.parameters["D"], "seed": sc.initial["seed"],
             "status": s["status"], "waves": waves, "amplitudes": amps.tolist(),
             "A": float(amps.max()) if amps.size else 0.0,
             "s_lsa": float(np.interp(max(ks, key=lambda k: np.interp(k, st.k, st.s)), st.k, st.s)) if ks else float("nan"),
@@ -51,12 +55,19 @@ def member(path: Path) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("study", type=Path)
-    ap.add_argument("--output", type=Path, help="CSV of the members (default STUDY/formation_times.csv)")
+    ap.add_argument("paths", type=Path, nargs="+", metavar="DIR", help="a study directory or a member's run directory")
+    ap.add_argument("--output", type=Path, help="CSV of the members (default FIRST_DIR/formation_times.csv)")
     a = ap.parse_args(argv)
-    rows = [member(p) for p in sorted(a.study.glob("D=*/seed=*")) if (p / "summary.json").exists()]
+    found = {}
+    for d in a.paths:
+        dirs = [d] if (d / "summary.json").exists() else sorted(d.glob("D=*/seed=*"))
+        for p in dirs:
+            if (p / "summary.json").exists():
+                r = member(p)
+                found[r["member"]] = r
+    rows = sorted(found.values(), key=lambda r: (r["D"], r["seed"]))
     if not rows:
-        print(f"{a.study}: no members (D=*/seed=*/summary.json)", file=sys.stderr)
+        print(f"{', '.join(map(str, a.paths))}: no members (D=*/seed=*/summary.json)", file=sys.stderr)
         return 2
     print(f"{'member':18s} {'A (largest unstable mode)':>26s} {'t_f':>9s}  modes")
     for r in rows:
@@ -68,14 +79,14 @@ def main(argv=None) -> int:
             s, C, rms = formation_fit([r["t_f"] for r in fit], [r["A"] for r in fit])
             print(f"D = {D:g}: {len(fit)} members: t_f = {C:.4g} - ln(A)/s with s = {s:.1f} (LSA {fit[0]['s_lsa']:.1f}), "
                   f"rms {rms:.2g}; corr(t_f, ln A) = {np.corrcoef([r['t_f'] for r in fit], np.log([r['A'] for r in fit]))[0, 1]:.3f}")
-    out = a.output or a.study / "formation_times.csv"
+    out = a.output or a.paths[0] / "formation_times.csv"
     with open(out, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["member", "D", "seed", "status", "A", "t_f", "t_before", "s_lsa", "waves", "amplitudes"])
+        w.writerow(["member", "D", "seed", "status", "A", "t_f", "t_before", "s_lsa", "waves", "amplitudes", "path"])
         for r in rows:
             w.writerow([r["member"], r["D"], r["seed"], r["status"], f"{r['A']:.6e}", r["t_f"], r["t_before"],
                         f"{r['s_lsa']:.3f}", ";".join(str(w).replace(" ", "") for w in r["waves"]),
-                        " ".join(f"{x:.4e}" for x in r["amplitudes"])])
+                        " ".join(f"{x:.4e}" for x in r["amplitudes"]), r["path"]])
     print(out)
     return 0
 
