@@ -187,11 +187,20 @@ def _size_keys(dim: int) -> tuple[str, float]:
     return ("cavity_width_mean", 1.0) if dim == 1 else ("cavity_radius_mean", 2.0)
 
 
+#: 2D/3D metrics of the cavities that do not wind around the box (a spanning band has no centroid
+#: or moments, and a member with only such cavities writes 0.0 for them: not a value to average)
+WHOLE_ONLY = ("cavity_aspect_mean", "cavity_circularity_mean", "cavity_thickness_mean", "cavity_spacing_mean")
+
+
 def _stats(ms, key: str, factor: float = 1.0, only_with_cavities: bool = True) -> tuple[float, float]:
-    """(mean, standard deviation) of factor * m[key] over the metrics ms that have it (and a cavity)."""
+    """(mean, standard deviation) of factor * m[key] over the metrics ms that have it (and a cavity;
+    for the WHOLE_ONLY keys a cavity that does not span the box)."""
     import numpy as np
-    v = np.array([factor * m[key] for m in ms if m.get(key) is not None
-                  and (m.get("cavities", 0) > 0 or not only_with_cavities)], dtype=float)
+
+    def counts(m):
+        whole = m.get("cavities", 0) - (m.get("cavity_spanning", 0) if key in WHOLE_ONLY else 0)
+        return whole > 0 or not only_with_cavities
+    v = np.array([factor * m[key] for m in ms if m.get(key) is not None and counts(m)], dtype=float)
     return (float(v.mean()), float(v.std())) if v.size else (0.0, 0.0)
 
 
@@ -285,6 +294,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         if dim > 1:
             for key in ("aspect", "circularity", "thickness"):
                 row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, f"cavity_{key}_mean")
+            row["spanning_mean"] = _stats(ms, "cavity_spanning", only_with_cavities=False)[0]
         formed = [m for m in formed if m]
         row["formed"] = len(formed)
         row["formation_t_mean"] = _stats(formed, "t")[0]

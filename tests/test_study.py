@@ -185,6 +185,24 @@ def test_each_member_records_its_own_peak_memory(tmp_path):
     assert base - 50 < peak < base + 500, (peak, base)   # the small run's own, not the 800 MiB
 
 
+def test_a_spanning_band_is_not_averaged_as_zero():
+    """A member whose only cavity winds around the box (a band: no centroid, aspect or spacing;
+    its metrics write 0.0) is left out of the shape and spacing means, not counted as 0: D = 1.5's
+    first table gave aspect 0.80 +- 1.6 from one pocket of aspect 3.99 and four bands."""
+    from solver.studies import _stats
+    band = {"cavities": 1, "cavity_spanning": 1, "cavity_aspect_mean": 0.0, "cavity_spacing_mean": 0.0,
+            "cavity_radius_mean": 0.028}
+    pocket = {"cavities": 1, "cavity_spanning": 0, "cavity_aspect_mean": 3.99, "cavity_spacing_mean": 0.125,
+              "cavity_radius_mean": 0.025}
+    two = {"cavities": 2, "cavity_spanning": 1, "cavity_aspect_mean": 2.0, "cavity_spacing_mean": 0.125,
+           "cavity_radius_mean": 0.02}
+    ms = [band, band, pocket, two, {"cavities": 0, "cavity_aspect_mean": 0.0}]
+    assert _stats(ms, "cavity_aspect_mean") == pytest.approx((2.995, 0.995))
+    assert _stats(ms, "cavity_spacing_mean") == pytest.approx((0.125, 0.0))
+    assert _stats(ms, "cavity_radius_mean", 2.0)[0] == pytest.approx(2 * (0.028 * 2 + 0.025 + 0.02) / 4)
+    assert _stats([band], "cavity_aspect_mean") == (0.0, 0.0)
+
+
 def test_the_table_tells_failed_from_unfinished():
     """A member that failed on its own counts as failed; one interrupted (a re-run continues it),
     stopped at max_steps, left running by kill -9, or never reached (the study stops at the
