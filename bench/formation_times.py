@@ -48,7 +48,7 @@ def member(path: Path) -> dict:
             "D": sc.parameters["D"], "seed": sc.initial["seed"],
             "status": s["status"], "waves": waves, "amplitudes": amps.tolist(),
             "A": float(amps.max()) if amps.size else 0.0,
-            "s_lsa": float(np.interp(max(ks, key=lambda k: np.interp(k, st.k, st.s)), st.k, st.s)) if ks else float("nan"),
+            "s_lsa": float(np.max(np.interp(ks, st.k, st.s))) if ks else float("nan"),
             "t_f": ms[i]["t"] if i is not None else float("nan"),
             "t_before": ms[i - 1]["t"] if i else float("nan"), "t_last": ms[-1]["t"] if ms else 0.0}
 
