@@ -177,6 +177,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="cavity-size: run only these of the seeds 1..members (e.g. to share a study between "
                          "invocations into one --output; the same command without --seeds then keeps them "
                          "and tabulates all)")
+    st.add_argument("--continue-from", type=Path, metavar="STUDY_DIR",
+                    help="cavity-size: continue each member of that earlier study (the same members) from its "
+                         "last checkpoint, e.g. a study at formation taken on to t = 1 with --set time.t_end=1; "
+                         "members that failed or are missing there run from t = 0")
     st.add_argument("--keep-failed", action="store_true",
                     help="cavity-size: do not run again the members that failed before (they are counted as failed)")
     _set_of_runs_options(st, "output/cavity-size")
@@ -312,12 +316,17 @@ def main(argv=None) -> int:
                                 lambda: pfhub.study(args.variant, args.cells, args.tols, args.t_end, args.set,
                                                     args.output, args.ranks_per_run, args.quiet))
         if args.command == "study":
-            return checked_then(lambda: studies.check_kept(
-                studies.cavity_size_members(args.D, args.members, args.set, args.scene, args.set_at, args.seeds),
-                studies.cavity_size_outdir(args.scene, args.output), args.keep_failed),
-                                lambda: studies.cavity_size(
+            def check_study():
+                members = studies.cavity_size_members(args.D, args.members, args.set, args.scene, args.set_at,
+                                                      args.seeds)
+                outdir = studies.cavity_size_outdir(args.scene, args.output)
+                if args.continue_from is not None:
+                    studies.check_continuation(members, args.continue_from, outdir)
+                studies.check_kept(members, outdir, args.keep_failed)
+            return checked_then(check_study, lambda: studies.cavity_size(
                 args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet,
-                scene_name=args.scene, keep_failed=args.keep_failed, set_at=args.set_at, seeds=args.seeds))
+                scene_name=args.scene, keep_failed=args.keep_failed, set_at=args.set_at, seeds=args.seeds,
+                continue_from=args.continue_from))
         def check_sweep():
             spec, members = studies.load_sweep(args.sweep, args.set)
             studies.check_kept(members, studies.sweep_outdir(spec, args.output))

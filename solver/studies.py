@@ -79,10 +79,54 @@ def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
                                 "use another --output, or remove those members' directories")
 
 
+def continuation(source: Path | None, name: str, verify: bool = True) -> Path | None:
+    """The checkpoint a member continues from: the last intact one of source/name if that member
+    completed or was interrupted there (a failed or missing one starts from t = 0). verify=False:
+    the newest one with a meta.json, unverified and without importing dolfinx (for the checks
+    made before PETSc starts)."""
+    if source is None:
+        return None
+    src = Path(source) / name
+    if (records.read_summary(src) or {}).get("status") not in ("completed", "interrupted"):
+        return None
+    if not verify:
+        steps = sorted((src / "checkpoints").glob("step-*"), reverse=True)
+        return next((c for c in steps if records.has_meta(c)), None)
+    from engine import checkpoint
+    try:
+        return checkpoint.find(src)[0]
+    except FileNotFoundError:
+        return None
+
+
+def check_continuation(members, source: Path, outdir: Path) -> None:
+    """Refuse (SceneError, before anything runs) a --continue-from that is the output itself, does
+    not exist, or whose members ran other physics or another mesh than the members ask for now
+    (a restart can change only time.*, solver.* and checkpoint.*)."""
+    source, outdir = Path(source), Path(outdir)
+    if not source.is_dir():
+        raise scenes.SceneError(f"--continue-from {source}: no such study directory")
+    if source.resolve() == outdir.resolve():
+        raise scenes.SceneError(f"--continue-from {source} is the study's --output: continue into another "
+                                "directory (the members there are the ones continued)")
+    for name, sc in members:
+        ckpt = continuation(source, name, verify=False)
+        if ckpt is None:
+            continue
+        fixed, _ = scenes.restart_changes(records.read_meta(ckpt)["scene"], sc.as_dict())
+        if fixed:
+            k, (a, b) = next(iter(sorted(fixed.items())))
+            raise scenes.SceneError(f"--continue-from {source}: member {name} ran with {k} = {a!r}, the study "
+                                    f"asks for {b!r} (a continuation can change only time.*, solver.* and checkpoint.*)")
+
+
 def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WORLD, quiet=False,
-                keep_failed: bool = False) -> list[dict]:
+                keep_failed: bool = False, continue_from: Path | None = None) -> list[dict]:
     """Run every (name, scene) member into outdir/name; returns one row per member (all ranks).
-    A member that completed before is kept; with keep_failed, so is one that failed."""
+    A member that completed before is kept; with keep_failed, so is one that failed.
+    continue_from: a study directory whose members (the same names) are continued by a restart
+    from their last checkpoint (engine restarts keep their metrics, so formation stays in the
+    record), the ones that failed or are missing there run from t = 0."""
     from solver.run import RunFailure, run
     size = max(1, min(ranks_per_run, comm.size))
     groups = comm.size // size
@@ -104,8 +148,10 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
         if before == "completed" or keep_failed and before == "failed":
             status = f"{before} (kept)"
         else:
+            ckpt = continuation(continue_from, name) if sub.rank == 0 else None
+            ckpt = sub.bcast(str(ckpt) if ckpt else None, root=0)
             try:
-                code = run(sc, out, quiet=True, comm=sub)
+                code = run(sc, out, restart=ckpt, quiet=True, comm=sub)
                 status = "completed" if code == 0 else f"exit {code}"
             except RunFailure as e:
                 code, status = 1, f"failed: {e}"
@@ -256,7 +302,7 @@ def tally(rows, names) -> tuple[int, int, int]:
 
 def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
                 quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity", keep_failed: bool = False,
-                set_at=(), seeds=None) -> int:
+                set_at=(), seeds=None, continue_from=None) -> int:
     """Section "Characteristic Cavity Size": for each D an ensemble of seeded runs of the cavity
     scene `scene_name` (cavity, cavity-2d, cavity-3d); cavity count, width (in 2D/3D the
     equivalent diameter) and spacing (in 2D/3D the mean nearest-neighbour distance of the
@@ -264,13 +310,17 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     aspect ratio and circularity, aggregated over the completed members (the failed ones counted:
     keep_failed does not run them again), against the LSA's pi/k*. set_at: per-D overrides
     (cavity_size_members), e.g. each D's window of outputs around its formation. seeds: run and
-    tabulate only those; the same command without it then keeps them and tabulates all."""
+    tabulate only those; the same command without it then keeps them and tabulates all.
+    continue_from: an earlier study's directory whose members are continued (run_members), e.g. a
+    study at formation taken on to t = 1; the table's formation columns come from the record the
+    continued members carry over."""
     import numpy as np
 
     from engine import mesh as meshes
     outdir = cavity_size_outdir(scene_name, outdir)
     members = cavity_size_members(D_list, n_members, overrides, scene_name, set_at, seeds)
-    rows = run_members(members, outdir, ranks_per_run, comm, quiet, keep_failed=keep_failed)
+    rows = run_members(members, outdir, ranks_per_run, comm, quiet, keep_failed=keep_failed,
+                       continue_from=continue_from)
     code = 0 if all(r["status"] == "completed" for r in rows) else 1
     if comm.rank != 0:
         return code
@@ -315,6 +365,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         "the mean nearest-neighbour distance of the cavities' centroids (minimum image; one cavity: the box length)"
     (outdir / "cavity_size.json").write_text(json.dumps({
         "scene": scene_name, "set": list(overrides), "set_at": [list(a) for a in set_at],
+        "continued_from": str(continue_from) if continue_from else None,
         "note": f"lsa_pi_over_kstar = pi/k* is half the fastest-growing wavelength: it compares with half "
                 f"the mean spacing of the cavities as they form (formation_*: the first output with a cavity); "
                 f"width is {width}; spacing is {spacing}; unprefixed: at the final time",

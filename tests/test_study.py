@@ -227,7 +227,7 @@ def test_an_interrupted_member_stops_the_study(tmp_path, monkeypatch):
     from solver.studies import run_members
     calls = []
 
-    def interrupted(sc, out, quiet=False, comm=None):
+    def interrupted(sc, out, restart=None, quiet=False, comm=None):
         calls.append(out)
         return 143
     monkeypatch.setattr(solver.run, "run", interrupted)
@@ -235,3 +235,41 @@ def test_an_interrupted_member_stops_the_study(tmp_path, monkeypatch):
     rows = run_members(members, tmp_path, comm=MPI.COMM_SELF, quiet=True)
     assert len(calls) == 1 and [r["member"] for r in rows] == ["m0"]
     assert rows[0]["status"] == "exit 143"
+
+
+def test_a_study_continues_the_members_of_another(tmp_path):
+    """--continue-from: a study at formation taken further. Seed 1 of the 1D cavity scene ran to
+    1e-3 in the first study; the second continues it from that checkpoint to 2e-3 (a second
+    segment from t = 1e-3 carrying the outputs before it, so the formation columns are the first
+    study's), and ends where the unbroken run to 2e-3 ends: the same cavity count and width to
+    the time tolerance. Seed 2, absent from the first study, runs from t = 0. A continuation into
+    itself, or with other physics, is refused before anything runs."""
+    first, second, direct = tmp_path / "first", tmp_path / "second", tmp_path / "direct"
+    base = ["study", "cavity-size", "--D", "2", "--quiet"]
+    run_cli(*base, "--members", "1", "--set", "time.t_end=0.001", "--set", "time.output_times=[0.0005, 0.001]",
+            "--output", str(first))
+    later = ["--members", "2", "--set", "time.t_end=0.002", "--set", "time.output_times=[0.0015, 0.002]"]
+    p = run_cli(*base, *later, "--set", "chi_gl=3.4", "--continue-from", str(first), "--output", str(second),
+                check=False)
+    assert p.returncode == 2 and "D=2/seed=001" in p.stderr and "chi_gl" in p.stderr, p.stderr
+    p = run_cli(*base, *later, "--continue-from", str(first), "--output", str(first), check=False)
+    assert p.returncode == 2 and "--continue-from" in p.stderr, p.stderr
+    assert not second.exists() and summary(first / "D=2" / "seed=001")["t_final"] == pytest.approx(0.001)
+    run_cli(*base, *later, "--continue-from", str(first), "--output", str(second))
+    run_cli(*base, "--members", "1", "--set", "time.t_end=0.002", "--set", "time.output_times=[0.002]",
+            "--output", str(direct))
+    s1, s2 = summary(second / "D=2" / "seed=001"), summary(second / "D=2" / "seed=002")
+    assert [g["t"] for g in s1["segments"]] == [0.0, pytest.approx(0.001)]
+    assert [g["t"] for g in s2["segments"]] == [0.0]
+    assert [m["t"] for m in s1["metrics"] if m["t"] > 0] == pytest.approx([0.0005, 0.001, 0.0015, 0.002])
+    before = summary(first / "D=2" / "seed=001")["metrics"]
+    assert s1["metrics"][: len(before)] == before
+    end, unbroken = s1["metrics"][-1], summary(direct / "D=2" / "seed=001")["metrics"][-1]
+    assert end["cavities"] == unbroken["cavities"] > 0
+    assert end["cavity_width_mean"] == pytest.approx(unbroken["cavity_width_mean"], rel=0.02)
+    study = json.loads((second / "cavity_size.json").read_text())
+    row = study["table"][0]
+    formed = [next(m for m in s["metrics"] if m["cavities"] > 0)["t"] for s in (s1, s2)]
+    assert row["members"] == 2 and row["formed"] == 2
+    assert row["formation_t_mean"] == pytest.approx(np.mean(formed))
+    assert study["continued_from"] == str(first)
