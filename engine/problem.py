@@ -60,7 +60,8 @@ class Problem:
     energy: dolfinx.fem.Form
     totals: dict
     sub_maps: list                          # per field: dofs of W owned+ghost
-    bcs: list = field(default_factory=list)  # the model's homogeneous Dirichlet conditions (on W)
+    bcs: list = field(default_factory=list)  # the model's Dirichlet conditions (on W)
+    pins: list = field(default_factory=list)  # (Constant, dofs of W): the pinned fields' values (hold_pins)
     outputs: dict = field(default_factory=dict)   # name -> (Function, Expression)
     positivity: dict = field(default_factory=dict)  # name -> (Function, Expression), must stay > 0
     assemblies: dict = field(default_factory=lambda: {"residual": 0, "jacobian": 0})
@@ -227,6 +228,16 @@ class Problem:
         self.u.x.scatter_forward()
         self.mpc.backsubstitution(self.u)
 
+    def hold_pins(self) -> None:
+        """The pinned fields held at their current values (a restart whose solver.pin_at moved
+        the pin continues without a jump there; at the pin it came from they are 0 anyway)."""
+        n = self.n_owned()
+        for c, dofs in self.pins:
+            own = dofs[dofs < n]
+            mine = (float(self.u.x.array[own[0]]), 1) if own.size else (0.0, 0)
+            value, count = self.comm.allreduce(mine[0]), self.comm.allreduce(mine[1])
+            c.value = value / max(count, 1)
+
     def get_state(self, x: PETSc.Vec) -> None:
         n = self.n_owned()
         x.getArray()[:n] = self.u.x.array[:n]
@@ -297,7 +308,8 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(elements))
     flags = meshes.periodic(scene.mesh)
     tags = meshes.facet_tags(mesh) if (scene.boundary or model.boundary) else None
-    bcs = dirichlet_conditions(model, W, tags, scene.boundary) + pinned_conditions(model, W, flags)
+    pins = pinned_conditions(model, W, flags, scene.solver.get("pin_at") or None)
+    bcs = dirichlet_conditions(model, W, tags, scene.boundary) + [bc for bc, _, _ in pins]
 
     mpc = dolfinx_mpc.MultiPointConstraint(W)
     relation = meshes.periodic_relation(mesh, flags)
@@ -339,7 +351,8 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
         residual=compile_form(forms.residual), jacobian=compile_form(jac),
         energy=compile_form(forms.energy),
         totals={k: compile_form(f) for k, f in forms.totals.items()},
-        sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps], bcs=bcs)
+        sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps], bcs=bcs,
+        pins=[(c, dofs) for _, c, dofs in pins])
 
     V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))    # outputs at the vertices (XDMF)
     for name, expr in forms.outputs.items():
@@ -385,9 +398,10 @@ def dirichlet_conditions(model: Model, W, tags, boundary: dict) -> list:
     return bcs
 
 
-def pinned_conditions(model: Model, W, periodic_flags) -> list:
-    """The model's pinned fields held at 0 (every component) at one node of their element, the
-    one nearest the centre of a box periodic in every direction. Not on a periodic face:
+def pinned_conditions(model: Model, W, periodic_flags, pin_at=None) -> list:
+    """[(bc, Constant, dofs)]: the model's pinned fields held (every component, each at the value of
+    its Constant, 0 until Problem.hold_pins) at one node of their element, the one nearest pin_at
+    (default the centre) of a box periodic in every direction, off its faces. Not on a periodic face:
     dolfinx_mpc adds a slave's row to its master's after the Dirichlet rows are set (measured:
     a pin at the lower corner, a periodic master, left its row polluted and Newton stalled);
     on a strip one cell wide only the element's interior nodes are off the faces."""
@@ -395,7 +409,7 @@ def pinned_conditions(model: Model, W, periodic_flags) -> list:
         return []
     mesh = W.mesh
     box = meshes.bounding_box(mesh)
-    centre = np.array([(a + b) / 2 for a, b in box])
+    centre = np.array([(a + b) / 2 for a, b in box] if pin_at is None else [float(v) for v in pin_at])
     scale = max(b - a for a, b in box)
     bcs = []
     for name in model.pinned:
@@ -404,14 +418,17 @@ def pinned_conditions(model: Model, W, periodic_flags) -> list:
         for sub in [W.sub(i)] if n == 1 else [W.sub(i).sub(c) for c in range(n)]:
             V, _ = sub.collapse()
             x = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local, : centre.size]
+            lo, hi = np.array([a for a, _ in box]), np.array([b for _, b in box])
+            x = x[np.all((x - lo > 1e-10 * scale) & (hi - x > 1e-10 * scale), axis=1)]
             dist = np.linalg.norm(x - centre, axis=1)
             mine = (float(dist.min()), *x[np.argmin(dist)]) if dist.size else (np.inf,) * (1 + centre.size)
             point = np.array(min(mesh.comm.allgather(mine))[1:])
 
-            def at(xx, point=point):
+            def near(xx, point=point):
                 return np.all(np.abs(xx[: point.size].T - point) < 1e-10 * scale, axis=1)
-            dofs = dolfinx.fem.locate_dofs_geometrical((sub, V), at)[0]
-            bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0), dofs, sub))
+            dofs = dolfinx.fem.locate_dofs_geometrical((sub, V), near)[0]
+            value = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0))
+            bcs.append((dolfinx.fem.dirichletbc(value, dofs, sub), value, np.asarray(dofs)))
     return bcs
 
 

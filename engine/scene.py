@@ -110,6 +110,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
                "linear": (str, "direct", None), "jacobian": (str, "fresh", None),
                "refresh_its": (int, 8, _gt(0)), "project_bounds": (bool, True, None),
+               "pin_at": (list, [], None),
                "petsc": (dict, {}, None)},
     "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),
                    "keep": (int, 2, _gt(0))},
@@ -794,6 +795,7 @@ def _check_cross(s: dict, model) -> None:
     if s["solver"]["linear"] == "fieldsplit" and not model.splits:
         raise SceneError(f"solver.linear = 'fieldsplit': model '{model.name}' has no block split")
     _check_mesh(mesh, model)
+    _check_pin(s["solver"]["pin_at"], mesh, model)
     if mesh["degree"] < model.consistent_degree:
         warnings.warn(f"mesh.degree = {mesh['degree']}: model '{model.name}' is not consistent below degree "
                       f"{model.consistent_degree} (its fourth-order term misses the boundary layers by an error "
@@ -848,6 +850,26 @@ def _check_cross(s: dict, model) -> None:
 
 def _number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_pin(at: list, mesh: dict, model) -> None:
+    """solver.pin_at: a point strictly inside the box (the node nearest it holds the model's pinned
+    fields: the frame), one coordinate per direction; only for a model that pins, on a box
+    periodic in every direction (otherwise nothing is pinned)."""
+    if not at:
+        return
+    dom = mesh["domain"]
+    boxes = dom if isinstance(dom[0], list) else [dom]
+    per = mesh["periodic"] if isinstance(mesh["periodic"], list) else [mesh["periodic"]] * len(boxes)
+    if not model.pinned or not all(per) or mesh["file"]:
+        raise SceneError(f"solver.pin_at = {at!r}: model '{model.name}' on this mesh pins nothing (a pin "
+                         "fixes the frame of a model with pinned fields on a box periodic in every direction)")
+    if len(at) != len(boxes) or not all(_number(x) for x in at):
+        raise SceneError(f"solver.pin_at = {at!r}: must be {len(boxes)} numbers (a point of the box)")
+    for x, (lo, hi) in zip(at, boxes):
+        if not lo < x < hi:
+            raise SceneError(f"solver.pin_at = {at!r}: {x!r} is not strictly inside [{lo}, {hi}] (a pin on a "
+                             "periodic face is not allowed: engine.problem.pinned_conditions)")
 
 
 def _check_mesh(mesh: dict, model) -> None:

@@ -112,6 +112,7 @@ def _start_from(scene, ckpt_path, outdir, comm, progress):
     meta = records.read_meta(ckpt)
     problem = build(scene, comm, checkpoint.read_mesh(ckpt, comm))
     checkpoint.read_state(problem, ckpt)
+    problem.hold_pins()      # a pin moved by solver.pin_at keeps the value the state has there
     prev = records.read_summary(outdir) or {}
     segment = meta.get("segment", 0) + 1
     rec = meta.get("records", {})

@@ -274,6 +274,66 @@ def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
     kill9_restart_on_one_rank(BOX, tmp_path / "killed", box_runs / "r1", ("phi_g", "X_0"), 3e-4)
 
 
+@serial_only
+def test_a_restart_moves_the_pin_without_a_jump(box_runs, tmp_path):
+    """solver.pin_at moves the frame's pin on a restart (a cavity forming at the default centre
+    node slows the steps: README, *To t = 1 at D = 1.5*). The node there keeps the value the
+    state has (Problem.hold_pins), so the run goes on as with the pin where it was: the fields
+    at 3e-4 within 1e-4 of the unmoved restart's (the frames differ by a uniform drift; measured
+    1.6e-5 in phi_g, 3.2e-5 in X_0). Held at 0 instead, the restart starts from an inconsistent
+    state and fails (measured: 26 rejected steps at t = 2e-4)."""
+    from engine import fields
+    args = ["--restart", str(box_runs / "r1"), "--set", "time.t_end=3e-4", "--set", "time.output_times=[3e-4]",
+            "--quiet"]
+    run_cli("run", *args, "--output", str(tmp_path / "centre"))
+    run_cli("run", *args, "--output", str(tmp_path / "moved"), "--set", "solver.pin_at=[0.03, 0.09]")
+    s = summary(tmp_path / "moved")
+    assert s["status"] == "completed", s["reason"]
+    assert s["segments"][-1]["changed"].get("solver.pin_at") == [[], [0.03, 0.09]], s["segments"][-1]
+    for name in ("phi_g", "phi_s", "X_0", "X_1"):
+        _, _, a = fields.read(tmp_path / "centre", name)
+        _, _, b = fields.read(tmp_path / "moved", name)
+        assert np.abs(a[-1] - b[-1]).max() < 1e-4, name
+
+
+def test_pin_at_is_checked():
+    """solver.pin_at: a point strictly inside the box, one coordinate per direction, and only where
+    something is pinned."""
+    from engine import scene
+    assert scene.load("cavity-2d", ["solver.pin_at=[0.03, 0.09]"]).solver["pin_at"] == [0.03, 0.09]
+    for bad, says in (("[0.03]", "2 numbers"), ("[0.03, 0.125]", "strictly inside"), ("[-0.01, 0.05]", "strictly inside")):
+        with pytest.raises(scene.SceneError, match=says):
+            scene.load("cavity-2d", [f"solver.pin_at={bad}"])
+    with pytest.raises(scene.SceneError, match="pins nothing"):
+        scene.load("compaction-2d", ["solver.pin_at=[0.5, 0.5]"])
+
+
+#: the first interior Gauss-Lobatto node of a Q3 cell of side 0.125/4: h (1 - 1/sqrt(5))/2
+H = 0.125 / 4
+GLL3 = H * (1 - 5 ** -0.5) / 2
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: the node of one rank")
+@pytest.mark.parametrize("at, node, node_mu", [([], [0.0625, 0.0625], None), ([0.03, 0.09], [0.03125, 0.09375], None),
+                                               ([0.001, 0.124], [GLL3, 0.125 - GLL3], [H / 2, 0.125 - H / 2])])
+def test_the_pin_is_at_the_node_nearest_pin_at(at, node, node_mu):
+    """Every pinned component (u_s x, y and mu_l) held at the node nearest solver.pin_at (the box's
+    centre by default) that is off the periodic faces: 4 x 4 Q3 cells of the 0.125 box (their
+    nodes at the Gauss-Lobatto points; mu_l's Q2); next to a corner, each field's first interior
+    node."""
+    from engine.problem import build
+    sc = scene.load("cavity-2d", ["mesh.cells=[4, 4]", f"solver.pin_at={at}"])
+    p = build(sc, MPI.COMM_SELF)
+    assert len(p.pins) == 3
+    for (_, dofs), (name, comp) in zip(p.pins, [("u_s", 0), ("u_s", 1), ("mu_l", None)]):
+        sub = p.W.sub(p.model.fields.index(name))
+        sub = sub if comp is None else sub.sub(comp)
+        V, m = sub.collapse()
+        where = V.tabulate_dof_coordinates()[np.nonzero(np.isin(m, dofs))[0], :2]
+        expected = node_mu if name == "mu_l" and node_mu else node
+        assert len(dofs) == 1 and np.allclose(where, [expected], atol=1e-6), (name, where)
+
+
 #: cavity-3d on 4 x 4 x 4 Q2 cells (Q3 on so small a periodic box couples nearly every node with
 #: every other: 1.4e8 nonzeros); Q2 warns (not consistent below degree 2), the code path is the same
 BOX3D = ["cavity-3d", "--set", "mesh.cells=[4, 4, 4]", "--set", "mesh.degree=1", "--set", "time.t_end=4e-5",
