@@ -102,7 +102,8 @@ def continuation(source: Path | None, name: str, verify: bool = True) -> Path | 
 def check_continuation(members, source: Path, outdir: Path) -> None:
     """Refuse (SceneError, before anything runs) a --continue-from that is the output itself, does
     not exist, or whose members ran other physics or another mesh than the members ask for now
-    (a restart can change only time.*, solver.* and checkpoint.*)."""
+    (a restart can change only time.*, solver.* and checkpoint.*; keys a stored scene predates
+    count as their defaults, as in check_kept)."""
     source, outdir = Path(source), Path(outdir)
     if not source.is_dir():
         raise scenes.SceneError(f"--continue-from {source}: no such study directory")
@@ -114,6 +115,7 @@ def check_continuation(members, source: Path, outdir: Path) -> None:
         if ckpt is None:
             continue
         fixed, _ = scenes.restart_changes(records.read_meta(ckpt)["scene"], sc.as_dict())
+        fixed = {k: v for k, v in fixed.items() if not (v[0] is None and v[1] == scenes.stored_default(k))}
         if fixed:
             k, (a, b) = next(iter(sorted(fixed.items())))
             raise scenes.SceneError(f"--continue-from {source}: member {name} ran with {k} = {a!r}, the study "
