@@ -58,6 +58,12 @@ def load_sweep(name_or_path: str, overrides: list[str]) -> tuple[dict, list[tupl
     return spec, members
 
 
+def _real(changes: dict) -> dict:
+    """restart_changes' differences without the keys a stored scene predates and that the new one
+    has at their defaults."""
+    return {k: v for k, v in changes.items() if not (v[0] is None and v[1] == scenes.stored_default(k))}
+
+
 def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
     """Refuse (SceneError, before anything runs) to keep a member whose run in outdir was made with
     other settings than the member asked for now: run_members keeps a completed member (a failed
@@ -69,7 +75,7 @@ def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
         if not (s.get("status") == "completed" or keep_failed and s.get("status") == "failed"):
             continue
         fixed, free = scenes.restart_changes(s.get("scene_resolved") or {}, sc.as_dict())
-        diff = {k: v for k, v in {**fixed, **free}.items() if not (v[0] is None and v[1] == scenes.stored_default(k))}
+        diff = _real({**fixed, **free})
         if diff:
             k, (a, b) = next(iter(sorted(diff.items())))
             stale.append(f"{name} ({k}: {a!r} there, {b!r} now" + (f", and {len(diff) - 1} more" if len(diff) > 1 else "") + ")")
@@ -115,7 +121,7 @@ def check_continuation(members, source: Path, outdir: Path) -> None:
         if ckpt is None:
             continue
         fixed, _ = scenes.restart_changes(records.read_meta(ckpt)["scene"], sc.as_dict())
-        fixed = {k: v for k, v in fixed.items() if not (v[0] is None and v[1] == scenes.stored_default(k))}
+        fixed = _real(fixed)
         if fixed:
             k, (a, b) = next(iter(sorted(fixed.items())))
             raise scenes.SceneError(f"--continue-from {source}: member {name} ran with {k} = {a!r}, the study "
