@@ -26,7 +26,7 @@ def largest(problem, values: np.ndarray) -> tuple[float, str, tuple]:
     """(value, field, node coordinates) of the largest of `values` (one per owned entry of the
     state vector), over all ranks; (-1, "", ()) for no unknowns. Collective."""
     best = (-1.0, "", ())
-    for i, name in enumerate(problem.model.fields):
+    for i, name in enumerate(problem.names):
         V, parent = problem.W.sub(i).collapse()        # collective: on every rank, every field
         dofs = problem.field_dofs(name)
         dofs = dofs[dofs < values.size]
@@ -77,7 +77,7 @@ def violation(problem) -> tuple[str | None, dict]:
     arr = problem.u.x.array[:n]
     if not np.all(np.isfinite(arr)):
         i = int(np.flatnonzero(~np.isfinite(arr))[0])
-        f = next(f for f in problem.model.fields if i in set(problem.field_dofs(f).tolist()))
+        f = next(f for f in problem.names if i in set(problem.field_dofs(f).tolist()))
         bad = f"non-finite {f} in the solution"
     bad = next((b for b in problem.comm.allgather(bad) if b), None)
     m = minima(problem)

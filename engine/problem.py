@@ -62,6 +62,9 @@ class Problem:
     sub_maps: list                          # per field: dofs of W owned+ghost
     bcs: list = field(default_factory=list)  # the model's Dirichlet conditions (on W)
     pins: list = field(default_factory=list)  # (Constant, dofs of W): the pinned fields' values (hold_pins)
+    # solver.frame = "mean": (field, its multiplier's name, Constant: the field's mean, [forms of
+    # the mean of each component]) per pinned field (hold_frames)
+    frames: list = field(default_factory=list)
     outputs: dict = field(default_factory=dict)   # name -> (Function, Expression)
     positivity: dict = field(default_factory=dict)  # name -> (Function, Expression), must stay > 0
     assemblies: dict = field(default_factory=lambda: {"residual": 0, "jacobian": 0})
@@ -77,6 +80,15 @@ class Problem:
     @property
     def V(self):
         return self.mpc.function_space
+
+    @property
+    def names(self) -> list:
+        """Every sub-space of W in order: the model's fields, then the frame's multipliers."""
+        return list(self.model.fields) + [m for _, m, _, _ in self.frames]
+
+    @property
+    def multipliers(self) -> list:
+        return [m for _, m, _, _ in self.frames]
 
     # -- vectors and state ---------------------------------------------------
     def create_vector(self) -> PETSc.Vec:
@@ -141,17 +153,20 @@ class Problem:
         model, W = self.model, self.W
         v = ufl.TestFunction(W)
         dim = self.mesh.topology.dim
+        # a frame's multiplier is solved for with its field and held with it
+        solved = set(model.algebraic) | {m for f, m, _, _ in self.frames if f in model.algebraic}
+        of = {m: f for f, m, _, _ in self.frames}
         comps, k = [], 0
-        for f in model.fields:      # components of v, those of the evolving fields set to 0
-            n = model.components(f, dim)
-            comps += [v[k + c] if f in model.algebraic else 0 for c in range(n)]
+        for f in self.names:      # components of v, those of the evolving fields set to 0
+            n = model.components(of.get(f, f), dim)
+            comps += [v[k + c] if f in solved else 0 for c in range(n)]
             k += n
         keep = ufl.as_vector(comps) if len(comps) > 1 else comps[0]
         if not hasattr(self, "u0"):
             self.u0 = dolfinx.fem.Function(self.V)
         us, u0s, vs = ufl.split(self.u), ufl.split(self.u0), ufl.split(v)
         hold = sum(ufl.inner(us[i] - u0s[i], vs[i]) * ufl.dx
-                   for i, f in enumerate(model.fields) if f not in model.algebraic)
+                   for i, f in enumerate(self.names) if f not in solved)
         R = ufl.replace(self.forms.residual, {v: keep}) + hold
         return self._newton(R, "algebraic_", model.algebraic_mumps)
 
@@ -238,6 +253,13 @@ class Problem:
             value, count = self.comm.allreduce(mine[0]), self.comm.allreduce(mine[1])
             c.value = value / max(count, 1)
 
+    def hold_frames(self) -> None:
+        """solver.frame = "mean": each pinned field's mean held at the state's (0 from t = 0; a
+        restart from a state whose frame was a pin continues without a jump)."""
+        for _, _, c, means in self.frames:
+            values = np.array([self.scalar(m) for m in means])
+            c.value = values.reshape(c.value.shape)
+
     def get_state(self, x: PETSc.Vec) -> None:
         n = self.n_owned()
         x.getArray()[:n] = self.u.x.array[:n]
@@ -276,7 +298,7 @@ class Problem:
         return {k: self.scalar(f) for k, f in self.totals.items()}
 
     def field_dofs(self, name: str) -> np.ndarray:
-        return self.sub_maps[self.model.fields.index(name)]
+        return self.sub_maps[self.names.index(name)]
 
     def update_outputs(self) -> dict:
         for fn, expr in self.outputs.values():
@@ -305,10 +327,15 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
         elements.append(basix.ufl.element("Lagrange", mesh.basix_cell(), degree + offset,
                                           basix.LagrangeVariant.gll_warped,
                                           shape=(mesh.geometry.dim,) if shape == "vector" else None))
-    W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(elements))
     flags = meshes.periodic(scene.mesh)
+    means = frame_fields(model, flags, scene.solver.get("frame", "pin"))
+    for name in means:       # the multipliers of the means: one number per component (tied below)
+        vector = model.elements.get(name, ("scalar",))[0] == "vector"
+        elements.append(basix.ufl.element("Lagrange", mesh.basix_cell(), 0, discontinuous=True,
+                                          shape=(mesh.geometry.dim,) if vector else None))
+    W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(elements))
     tags = meshes.facet_tags(mesh) if (scene.boundary or model.boundary) else None
-    pins = pinned_conditions(model, W, flags, scene.solver.get("pin_at") or None)
+    pins = [] if means else pinned_conditions(model, W, flags, scene.solver.get("pin_at") or None)
     bcs = dirichlet_conditions(model, W, tags, scene.boundary) + [bc for bc, _, _ in pins]
 
     mpc = dolfinx_mpc.MultiPointConstraint(W)
@@ -321,6 +348,12 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     for face, role, kind, (what, name, comp) in model.conditions(scene.boundary):
         if what == "tie":
             tie_constraint(mpc, _subspace(model, W, name, comp, face), tags.find(meshes.TAGS[face]))
+    nf = len(model.fields)
+    for k, name in enumerate(means):
+        sub = W.sub(nf + k)
+        n = model.components(name, mesh.geometry.dim)      # a vector in 1D: one component, no sub-spaces
+        for s in [sub] if n == 1 else [sub.sub(c) for c in range(n)]:
+            tie_dofs(mpc, s, np.asarray(s.collapse()[1], dtype=np.int32))
     mpc.finalize()
     V = mpc.function_space
 
@@ -335,16 +368,27 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     # engine-provided: the time, and the switch of the fluxes relative to the solid (1; 0 in
     # the undrained start, Problem.solve_undrained)
     provided = {"t": time, "drained": dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))}
-    forms = model.forms(ufl.split(u), ufl.split(u_t), ufl.TestFunctions(W), {**constants, **provided},
+    us, vs = ufl.split(u), ufl.TestFunctions(W)
+    forms = model.forms(us[:nf], ufl.split(u_t)[:nf], vs[:nf], {**constants, **provided},
                         terms=scene.energy_terms, potentials=scene.potentials, ds=ds,
                         boundary=scene.boundary)
+    frames = []
+    volume = float(np.prod([b - a for a, b in meshes.bounding_box(mesh)]))   # the periodic box's
+    for k, name in enumerate(means):
+        i, n = model.fields.index(name), mesh.geometry.dim
+        vector = model.elements.get(name, ("scalar",))[0] == "vector"
+        c = dolfinx.fem.Constant(mesh, np.zeros(n, dtype=PETSc.ScalarType) if vector else PETSc.ScalarType(0))
+        forms = dataclasses.replace(forms, residual=forms.residual + frame_terms(us[i], vs[i], us[nf + k], vs[nf + k], c))
+        frames.append((name, f"lambda_{name}", c,
+                       [compile_form(us[i][j] / volume * ufl.dx) for j in range(n)] if vector else
+                       [compile_form(us[i] / volume * ufl.dx)]))
     if source is not None:
         extra = {"ds": ds} if "ds" in inspect.signature(source).parameters else {}
-        forms = dataclasses.replace(forms, residual=forms.residual + source(ufl.TestFunctions(W), constants, time, **extra))
+        forms = dataclasses.replace(forms, residual=forms.residual + source(vs[:nf], constants, time, **extra))
     du = ufl.TrialFunction(W)
     jac = ufl.derivative(forms.residual, u, du) + shift * ufl.derivative(forms.residual, u_t, du)
 
-    sub_maps = [W.sub(i).collapse()[1] for i in range(len(model.fields))]
+    sub_maps = [W.sub(i).collapse()[1] for i in range(nf + len(means))]
     problem = Problem(
         scene=scene, model=model, mesh=mesh, W=W, mpc=mpc, u=u, u_t=u_t, shift=shift, time=time,
         constants={**constants, "drained": provided["drained"]}, forms=forms,
@@ -352,7 +396,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
         energy=compile_form(forms.energy),
         totals={k: compile_form(f) for k, f in forms.totals.items()},
         sub_maps=[np.asarray(m, dtype=np.int32) for m in sub_maps], bcs=bcs,
-        pins=[(c, dofs) for _, c, dofs in pins])
+        pins=[(c, dofs) for _, c, dofs in pins], frames=frames)
 
     V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))    # outputs at the vertices (XDMF)
     for name, expr in forms.outputs.items():
@@ -432,20 +476,41 @@ def pinned_conditions(model: Model, W, periodic_flags, pin_at=None) -> list:
     return bcs
 
 
+def frame_fields(model: Model, periodic_flags, frame: str) -> list:
+    """The fields whose mean is held (solver.frame = "mean"): the model's pinned ones on a box
+    periodic in every direction; [] otherwise (a pin, or nothing to fix)."""
+    if frame == "mean" and model.pinned and all(periodic_flags):
+        return list(model.pinned)
+    return []
+
+
+def frame_terms(w, v, lam, eta, mean):
+    """The mean of a field w held at `mean` by a multiplier lam (one number per component: its
+    dofs tied), v and eta their test functions: the Lagrangian's integral lam . (w - mean) dx.
+    In the field's equation lam is a uniform load, the Lagrange multiplier of the constraint;
+    where the discrete equations are exactly invariant under a constant added to w it is 0."""
+    return (ufl.inner(lam, v) + ufl.inner(w - mean, eta)) * ufl.dx
+
+
 def tie_constraint(mpc, sub, facets) -> None:
     """All dofs of the sub-space on the facets equal to one of them (the one of least global
     index, the master): a rigid plate's normal displacement, one unknown whose equation is the
     sum of the rows it replaces (the plate's force balance)."""
     W = mpc.V
+    tie_dofs(mpc, sub, dolfinx.fem.locate_dofs_topological(sub, W.mesh.topology.dim - 1, facets))
+
+
+def tie_dofs(mpc, sub, dofs) -> None:
+    """The dofs (of W, local, a sub-space's) equal to the one of least global index (the master)."""
+    W = mpc.V
     comm = W.mesh.comm
-    dofs = dolfinx.fem.locate_dofs_topological(sub, W.mesh.topology.dim - 1, facets)
     im, bs = W.dofmap.index_map, W.dofmap.index_map_bs
     glob = im.local_to_global((dofs // bs).astype(np.int32)).astype(np.int64) * bs + dofs % bs
     owned = dofs < im.size_local * bs
     big = np.iinfo(np.int64).max
     master = comm.allreduce(int(glob[owned].min()) if owned.any() else big, op=MPI.MIN)
     if master == big:
-        raise ValueError("a tied face has no degrees of freedom")
+        raise ValueError("nothing to tie: no degrees of freedom")
     owner = comm.allreduce(comm.rank if master in glob[owned] else comm.size, op=MPI.MIN)
     slaves = dofs[glob != master].astype(np.int32)
     n = slaves.size

@@ -110,7 +110,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
                "linear": (str, "direct", None), "jacobian": (str, "fresh", None),
                "refresh_its": (int, 8, _gt(0)), "project_bounds": (bool, True, None),
-               "pin_at": (list, [], None),
+               "pin_at": (list, [], None), "frame": (str, "pin", None),
                "petsc": (dict, {}, None)},
     "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),
                    "keep": (int, 2, _gt(0))},
@@ -119,7 +119,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
 _CHOICES = {("initial", "spectrum"): ("white", "modes", "mode", "pfhub1"),
             ("mesh", "cell_type"): ("auto", "interval", "triangle", "quadrilateral", "tetrahedron", "hexahedron"), ("time", "spacing"): ("log", "linear"),
             ("solver", "ts_type"): ("bdf", "beuler", "cn", "arkimex", "rosw"),
-            ("solver", "linear"): ("direct", "fieldsplit"), ("solver", "jacobian"): ("fresh", "reuse-lu", "modified-newton")}
+            ("solver", "linear"): ("direct", "fieldsplit"), ("solver", "jacobian"): ("fresh", "reuse-lu", "modified-newton"),
+            ("solver", "frame"): ("pin", "mean")}
 
 
 @dataclass
@@ -796,6 +797,12 @@ def _check_cross(s: dict, model) -> None:
         raise SceneError(f"solver.linear = 'fieldsplit': model '{model.name}' has no block split")
     _check_mesh(mesh, model)
     _check_pin(s["solver"]["pin_at"], mesh, model)
+    if s["solver"]["frame"] == "mean" and s["solver"]["pin_at"]:
+        raise SceneError(f"solver.pin_at = {s['solver']['pin_at']!r} with solver.frame = 'mean': the mean frame "
+                         "pins no node (set one of them)")
+    if s["solver"]["frame"] == "mean" and s["solver"]["linear"] == "fieldsplit" and model.pinned:
+        raise SceneError("solver.frame = 'mean' with solver.linear = 'fieldsplit': the mean's multiplier is a "
+                         "dense row and column, which the blocks' AMG cannot take (use solver.frame = 'pin')")
     if mesh["degree"] < model.consistent_degree:
         warnings.warn(f"mesh.degree = {mesh['degree']}: model '{model.name}' is not consistent below degree "
                       f"{model.consistent_degree} (its fourth-order term misses the boundary layers by an error "

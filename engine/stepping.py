@@ -91,9 +91,10 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     s = problem.scene.solver
     comm = problem.comm
     options = dict(DEFAULT_OPTIONS)
-    if comm.size == 1 and problem.mesh.topology.dim == 1:
+    if comm.size == 1 and problem.mesh.topology.dim == 1 and not problem.frames:
         # 1D, one rank: PETSc's own banded-ordered LU beats MUMPS' set-up cost; in 2D RCM fills in
-        # (100 x 100 quads, 2 fields: 3.6 s per factorisation against 0.25 s with MUMPS)
+        # (100 x 100 quads, 2 fields: 3.6 s per factorisation against 0.25 s with MUMPS), and so
+        # does the frame of the means' dense rows in 1D (400 Q3 cells: 20 s against MUMPS' 0.04 s)
         options.update({"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "rcm"})
     options.update(newton_tolerances(s["rtol"], s["atol"]))
     options["ts_adapt_dt_min"] = s["dt_min"]
@@ -146,7 +147,7 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
     atol.set(s["atol"])
     n = problem.n_owned()
     r, a = rtol.getArray(), atol.getArray()
-    for name in problem.model.algebraic:
+    for name in list(problem.model.algebraic) + problem.multipliers:
         dofs = problem.field_dofs(name)
         dofs = dofs[dofs < n]
         r[dofs] = 0.0

@@ -113,6 +113,7 @@ def _start_from(scene, ckpt_path, outdir, comm, progress):
     problem = build(scene, comm, checkpoint.read_mesh(ckpt, comm))
     checkpoint.read_state(problem, ckpt)
     problem.hold_pins()      # a pin moved by solver.pin_at keeps the value the state has there
+    problem.hold_frames()    # solver.frame = "mean": the means the state has
     prev = records.read_summary(outdir) or {}
     segment = meta.get("segment", 0) + 1
     rec = meta.get("records", {})

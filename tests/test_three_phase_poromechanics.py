@@ -240,9 +240,9 @@ def box_runs(tmp_path_factory):
 @serial_only
 def test_box_serial_equals_two_ranks_and_conserves(box_runs):
     """cavity-2d on 8 x 8 Q3 cells of the periodic box to t = 2e-4 (the seeded modes growing and
-    decaying, the skeleton moving): 1 rank = 2 ranks (the periodic map, the pins and the
-    undrained start across a partition), gas and solid conserved, the free energy falls, the
-    fractions stay positive."""
+    decaying, the skeleton moving): 1 rank = 2 ranks (the periodic map, the frame's multipliers,
+    their dofs tied across the partition, and the undrained start; measured 8e-16), gas and solid
+    conserved, the free energy falls, the fractions stay positive."""
     s1, s2 = summary(box_runs / "r1"), summary(box_runs / "r2")
     assert s1["status"] == s2["status"] == "completed", (s1["reason"], s2["reason"])
     for s in (s1, s2):
@@ -275,15 +275,17 @@ def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
 
 
 @serial_only
-def test_a_restart_moves_the_pin_without_a_jump(box_runs, tmp_path):
+def test_a_restart_moves_the_pin_without_a_jump(pinned_runs, tmp_path):
     """solver.pin_at moves the frame's pin on a restart (a cavity forming at the default centre
     node slows the steps: README, *To t = 1 at D = 1.5*). The node there keeps the value the
     state has (Problem.hold_pins), so the run goes on as with the pin where it was: the fields
     at 3e-4 within 1e-4 of the unmoved restart's (the frames differ by a uniform drift; measured
     1.6e-5 in phi_g, 3.2e-5 in X_0). Held at 0 instead, the restart starts from an inconsistent
-    state and fails (measured: 26 rejected steps at t = 2e-4)."""
+    state and fails (measured: 26 rejected steps at t = 2e-4). The same for a restart into
+    solver.frame = "mean": its means held at the state's (Problem.hold_frames); held at 0, the
+    run fails the same way."""
     from engine import fields
-    args = ["--restart", str(box_runs / "r1"), "--set", "time.t_end=3e-4", "--set", "time.output_times=[3e-4]",
+    args = ["--restart", str(pinned_runs / "r1"), "--set", "time.t_end=3e-4", "--set", "time.output_times=[3e-4]",
             "--quiet"]
     run_cli("run", *args, "--output", str(tmp_path / "centre"))
     run_cli("run", *args, "--output", str(tmp_path / "moved"), "--set", "solver.pin_at=[0.03, 0.09]")
@@ -294,18 +296,90 @@ def test_a_restart_moves_the_pin_without_a_jump(box_runs, tmp_path):
         _, _, a = fields.read(tmp_path / "centre", name)
         _, _, b = fields.read(tmp_path / "moved", name)
         assert np.abs(a[-1] - b[-1]).max() < 1e-4, name
+    # the frame of the means from the pinned state: held at the means the state has
+    # (Problem.hold_frames), not at 0 (a jump of the whole solid by the pinned frame's mean,
+    # 4.2e-5 along x)
+    run_cli("run", *args, "--output", str(tmp_path / "mean"), "--set", "solver.frame=mean")
+    assert summary(tmp_path / "mean")["status"] == "completed"
+    for name in ("phi_g", "phi_s", "X_0", "X_1"):
+        _, _, a = fields.read(tmp_path / "centre", name)
+        _, _, b = fields.read(tmp_path / "mean", name)
+        assert np.abs(a[-1] - b[-1]).max() < 1e-4, name      # measured 2.1e-5 (X_0), 1.0e-5 (phi_g)
+
+
+#: the box with its frame pinned at the centre node (solver.frame = "pin"; the scene's default is
+#: the frame of the means)
+PINNED = BOX + ["--set", "solver.frame=pin"]
+
+
+@pytest.fixture(scope="module")
+def pinned_runs(tmp_path_factory):
+    return cli_runs_1_and_2_ranks(tmp_path_factory, "tpppin", PINNED)
+
+
+def _box_mean(values, x):
+    """The mean over the periodic box of a field given at the output vertices (each node once:
+    the images on the upper faces dropped; the trapezoidal rule of the periodic grid)."""
+    keep = np.all(x[:, :2] < 0.125 - 1e-9, axis=1)
+    return values[..., keep].mean(axis=-1)
+
+
+@serial_only
+def test_the_mean_frame_is_the_pinned_one_moved(pinned_runs, box_runs):
+    """solver.frame = "mean": the means of u_s and mu_l held by multipliers (a uniform load and a
+    uniform pressure) instead of one pinned node. The same physics in another frame: the free
+    energy and the totals are the pinned run's (to the time tolerance), the fields differ by a
+    uniform drift of the solid (phi_g within 1e-4: measured 1.8e-5), mu_l by a constant (0.17 of
+    its range; what is left, the drift, 2.3e-3 of it) and mu_l's mean is 0 (5e-6 of its range at
+    the vertices); the frame's displacement has mean 0: (I - E0) x - X averages to 1.3e-13 of its
+    range over the vertices (the pinned run's to 1.7e-2). Energies equal to 1.2e-9. The pinned
+    run on 1 rank = 2 ranks (the pin across a partition; the default frame's: the box test)."""
+    from engine import fields
+    pin, mean = summary(pinned_runs / "r1"), summary(box_runs / "r1")
+    assert pin["status"] == mean["status"] == "completed", mean["reason"]
+    (tp, Ep), (tm, Em) = pin["free_energy"][-1], mean["free_energy"][-1]
+    print("energy at", tp, tm, Ep, Em)
+    assert tp == tm == 2e-4 and abs(Em - Ep) < 1e-6 * abs(Ep)
+    for k in ("gas", "solid"):
+        assert abs(mean["conserved"]["relative_drift"][k]) < 1e-10
+    _, x, g_pin = fields.read(pinned_runs / "r1", "phi_g")
+    _, _, g_mean = fields.read(box_runs / "r1", "phi_g")
+    print("phi_g pin - mean", np.abs(g_pin - g_mean).max())
+    assert np.abs(g_pin - g_mean).max() < 1e-4
+    _, _, m_pin = fields.read(pinned_runs / "r1", "mu_l")
+    _, _, m_mean = fields.read(box_runs / "r1", "mu_l")
+    diff = m_mean[-1] - m_pin[-1]
+    spread, scale = np.ptp(diff), np.ptp(m_pin[-1])
+    print("mu_l: shift", diff.mean(), "spread", spread, "of", scale, "means", _box_mean(m_mean[-1], x), _box_mean(m_pin[-1], x))
+    assert spread < 1e-2 * scale and abs(_box_mean(m_mean[-1], x)) < 1e-4 * scale
+    E0 = 1 - (1 - 0.5 + 0.02) / 0.5 * 0.9805806756909201       # cavity-2d's I - E0 along x
+    for d in (pinned_runs, box_runs):
+        _, _, X0 = fields.read(d / "r1", "X_0")
+        print(d.name, "mean u_x", _box_mean(x[:, 0] * (1 - E0) - X0[-1], x), "range", np.ptp(X0[-1] - x[:, 0]))
+    _, _, X0 = fields.read(box_runs / "r1", "X_0")
+    u_x = x[:, 0] * (1 - E0) - X0[-1]
+    assert abs(_box_mean(u_x, x)) < 1e-9 * np.ptp(u_x)
+    ranks_agree(pinned_runs, ("phi_g", "phi_s", "X_0", "X_1"), 1e-8, 1e-6)
 
 
 def test_pin_at_is_checked():
     """solver.pin_at: a point strictly inside the box, one coordinate per direction, and only where
-    something is pinned."""
+    something is pinned; solver.frame "pin" or "mean", the mean without a pin or fieldsplit."""
     from engine import scene
-    assert scene.load("cavity-2d", ["solver.pin_at=[0.03, 0.09]"]).solver["pin_at"] == [0.03, 0.09]
+    pin = ["solver.frame=pin"]
+    assert scene.load("cavity-2d", pin + ["solver.pin_at=[0.03, 0.09]"]).solver["pin_at"] == [0.03, 0.09]
     for bad, says in (("[0.03]", "2 numbers"), ("[0.03, 0.125]", "strictly inside"), ("[-0.01, 0.05]", "strictly inside")):
         with pytest.raises(scene.SceneError, match=says):
-            scene.load("cavity-2d", [f"solver.pin_at={bad}"])
+            scene.load("cavity-2d", pin + [f"solver.pin_at={bad}"])
     with pytest.raises(scene.SceneError, match="pins nothing"):
         scene.load("compaction-2d", ["solver.pin_at=[0.5, 0.5]"])
+    # the frame of the means pins no node, and its dense multiplier rows are for a direct solver
+    with pytest.raises(scene.SceneError, match="pins no node"):
+        scene.load("cavity-2d", ["solver.frame=mean", "solver.pin_at=[0.03, 0.09]"])
+    with pytest.raises(scene.SceneError, match="dense row"):
+        scene.load("cavity-2d", ["solver.frame=mean", "solver.linear=fieldsplit"])
+    with pytest.raises(scene.SceneError, match="frame"):
+        scene.load("cavity-2d", ["solver.frame=centre"])
 
 
 #: the first interior Gauss-Lobatto node of a Q3 cell of side 0.125/4: h (1 - 1/sqrt(5))/2
@@ -322,7 +396,7 @@ def test_the_pin_is_at_the_node_nearest_pin_at(at, node, node_mu):
     nodes at the Gauss-Lobatto points; mu_l's Q2); next to a corner, each field's first interior
     node."""
     from engine.problem import build
-    sc = scene.load("cavity-2d", ["mesh.cells=[4, 4]", f"solver.pin_at={at}"])
+    sc = scene.load("cavity-2d", ["mesh.cells=[4, 4]", "solver.frame=pin", f"solver.pin_at={at}"])
     p = build(sc, MPI.COMM_SELF)
     assert len(p.pins) == 3
     for (_, dofs), (name, comp) in zip(p.pins, [("u_s", 0), ("u_s", 1), ("mu_l", None)]):

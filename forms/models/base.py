@@ -80,8 +80,9 @@ class Model:
     # what is wrong with a resolved [boundary] table (faces, mesh dim, periodic flags, parameters), or None
     boundary_check: Callable[..., str | None] | None = field(default=None, repr=False)
     boundary: bool = False                     # build() takes ds=, the measure of the tagged faces
-    # fields held at 0 at one vertex (nearest the centre) of a box periodic in every direction
-    # (their nullspace there: a uniform translation, a constant pressure)
+    # fields whose constant is free on a box periodic in every direction (a uniform translation,
+    # a constant pressure): held at one node (solver.frame = "pin", the node nearest
+    # solver.pin_at or the centre) or their means held by multipliers (solver.frame = "mean")
     pinned: Sequence[str] = ()
     # a fresh run starts from the undrained equilibrium of its initial state (its forms scale
     # every flux relative to the solid by p["drained"]; Problem.solve_undrained)

@@ -36,9 +36,11 @@ only is then the 1D problem (lateral stretches 1). Along another direction the b
 not uniaxial and a plane wave sees other moduli.
 
 The box is periodic: a uniform translation of everything and a constant added to mu_l change
-nothing (the dissipation sees relative motion only), so u and mu_l are pinned at the box's
-centre vertex (Model.pinned). The solid's frame: the solid at that node does not move (the 1D
-model's frame is a zero mixture velocity; they differ by a uniform drift).
+nothing (the dissipation sees relative motion only), so u and mu_l need a frame (Model.pinned):
+held at one node (solver.frame = "pin": the solid at that node does not move) or their means
+held by a multiplier each (solver.frame = "mean", engine.problem.frame_terms: the mean
+displacement does not change). The 1D model's frame is a zero mixture velocity; they differ by
+a uniform drift.
 """
 from __future__ import annotations
 
