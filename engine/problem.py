@@ -328,7 +328,7 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
                                           basix.LagrangeVariant.gll_warped,
                                           shape=(mesh.geometry.dim,) if shape == "vector" else None))
     flags = meshes.periodic(scene.mesh)
-    means = frame_fields(model, flags, scene.solver.get("frame", "pin"))
+    means = model.held_means(scene.solver.get("frame", "pin"), flags)
     for name in means:       # the multipliers of the means: one number per component (tied below)
         vector = model.elements.get(name, ("scalar",))[0] == "vector"
         elements.append(basix.ufl.element("Lagrange", mesh.basix_cell(), 0, discontinuous=True,
@@ -474,14 +474,6 @@ def pinned_conditions(model: Model, W, periodic_flags, pin_at=None) -> list:
             value = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0))
             bcs.append((dolfinx.fem.dirichletbc(value, dofs, sub), value, np.asarray(dofs)))
     return bcs
-
-
-def frame_fields(model: Model, periodic_flags, frame: str) -> list:
-    """The fields whose mean is held (solver.frame = "mean"): the model's pinned ones on a box
-    periodic in every direction; [] otherwise (a pin, or nothing to fix)."""
-    if frame == "mean" and model.pinned and all(periodic_flags):
-        return list(model.pinned)
-    return []
 
 
 def frame_terms(w, v, lam, eta, mean):

@@ -408,7 +408,8 @@ BASE_BYTES = 158 * 2 ** 20
 
 def _field_counts(scene) -> list[tuple[int, int]]:
     """(unknowns, stencil) per field: its nodes (per direction cells x its degree, + 1 where not
-    periodic) x components, and the nodes a node of it reaches, (2 degree + 1)^dim."""
+    periodic) x components, and the nodes a node of it reaches, (2 degree + 1)^dim; then the
+    frame of the means' multipliers (their dense rows are left out of the stencils)."""
     model = MODELS[scene.model]
     dims = meshes.cells(scene.mesh)     # an int is the number of cells in every direction
     per = meshes.periodic(scene.mesh)
@@ -420,6 +421,9 @@ def _field_counts(scene) -> list[tuple[int, int]]:
         for c, p in zip(dims, per):
             nodes *= c * degree + (0 if p else 1)
         out.append((nodes * model.components(name, len(dims)), (2 * degree + 1) ** len(dims)))
+    # solver.frame = "mean": one multiplier per component of each held mean (engine.problem.frame_terms)
+    out += [(model.components(name, len(dims)), 0)
+            for name in model.held_means(scene.solver.get("frame", "pin"), per)]
     return out
 
 

@@ -125,8 +125,10 @@ def test_unknowns_by_hand():
     g = scene.load("gas-liquid", ["mesh.cells=300", "mesh.degree=3"])
     assert scene.unknowns(g) == 300 * 3 * 2
     # cavity-2d, 32 x 32 periodic, mesh.degree 2: u_s (2 components), phi_g, phi, nu_g, nu_l, d at
-    # degree 3 (96 nodes per side), mu_l at degree 2 (64)
-    assert scene.unknowns(scene.load("cavity-2d")) == 2 * 96 ** 2 + 5 * 96 ** 2 + 64 ** 2
+    # degree 3 (96 nodes per side), mu_l at degree 2 (64); the frame of the means' multipliers: one
+    # per component of u_s and one of mu_l
+    assert scene.unknowns(scene.load("cavity-2d")) == 2 * 96 ** 2 + 5 * 96 ** 2 + 64 ** 2 + 3
+    assert scene.unknowns(scene.load("cavity-2d", ["solver.frame=pin"])) == 2 * 96 ** 2 + 5 * 96 ** 2 + 64 ** 2
 
 
 @serial_only
@@ -135,7 +137,7 @@ def test_unknowns_by_hand():
                                         ("pfhub-1a", ["mesh.cells=[10, 10]"])])
 def test_unknowns_are_dolfinx_s(name, sets):
     """The count the estimate uses is the built problem's: its space's dofs less the periodic
-    constraint's slaves."""
+    constraint's slaves (and the frame of the means' tied multiplier dofs)."""
     from mpi4py import MPI
 
     from engine.problem import build

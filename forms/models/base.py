@@ -107,6 +107,11 @@ class Model:
                 for cond in kinds[table[role]]:
                     yield face, role, table[role], cond
 
+    def held_means(self, frame: str, periodic_flags) -> list:
+        """The fields whose means solver.frame = "mean" holds (by multipliers): the pinned ones on
+        a box periodic in every direction; [] otherwise (a pin, or nothing to fix)."""
+        return list(self.pinned) if frame == "mean" and self.pinned and all(periodic_flags) else []
+
     def components(self, name: str, dim: int) -> int:
         """Number of scalar components of a field on a dim-dimensional mesh."""
         return dim if self.elements.get(name, ("scalar",))[0] == "vector" else 1
