@@ -804,7 +804,7 @@ def _check_cross(s: dict, model) -> None:
     if s["solver"]["frame"] == "mean" and s["solver"]["pin_at"]:
         raise SceneError(f"solver.pin_at = {s['solver']['pin_at']!r} with solver.frame = 'mean': the mean frame "
                          "pins no node (set one of them)")
-    if s["solver"]["frame"] == "mean" and s["solver"]["linear"] == "fieldsplit" and model.pinned:
+    if s["solver"]["linear"] == "fieldsplit" and model.held_means(s["solver"]["frame"], meshes.periodic(mesh)):
         raise SceneError("solver.frame = 'mean' with solver.linear = 'fieldsplit': the mean's multiplier is a "
                          "dense row and column, which the blocks' AMG cannot take (use solver.frame = 'pin')")
     if mesh["degree"] < model.consistent_degree:
