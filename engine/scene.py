@@ -119,7 +119,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
 _CHOICES = {("initial", "spectrum"): ("white", "modes", "mode", "pfhub1"),
             ("mesh", "cell_type"): ("auto", "interval", "triangle", "quadrilateral", "tetrahedron", "hexahedron"), ("time", "spacing"): ("log", "linear"),
             ("solver", "ts_type"): ("bdf", "beuler", "cn", "arkimex", "rosw"),
-            ("solver", "linear"): ("direct", "fieldsplit"), ("solver", "jacobian"): ("fresh", "reuse-lu", "modified-newton"),
+            ("solver", "linear"): ("direct", "fieldsplit"), ("solver", "jacobian"): ("fresh", "reuse-lu", "matrix-free", "modified-newton"),
             ("solver", "frame"): ("pin", "mean")}
 
 

@@ -9,8 +9,8 @@ command line, e.g. -ts_bdf_order 3 -snes_monitor):
   more is cut by TS instead: cavity scene 5.3 s against 7.1 s with 20); KSP preonly + LU: PETSc's own with RCM
   ordering on one rank in 1D (cavity scene, 1000 cells, t = 0.01: 8.3 s against 13.1 s with MUMPS,
   same steps), MUMPS on several ranks and in 2D/3D.
-solver.jacobian = "modified-newton" or "reuse-lu" keeps the LU factorisation across
-iterations and steps while Newton (or GMRES) converges well (FactorReuse).
+solver.jacobian = "modified-newton", "reuse-lu" or "matrix-free" keeps the LU factorisation
+across iterations and steps while Newton (or GMRES) converges well (FactorReuse).
 A step whose Newton solve fails (or meets a NaN) is rejected and retried with
 a smaller step; it is never accepted.
 """
@@ -190,6 +190,13 @@ REUSE_OPTIONS = {
     },
     "modified-newton": {"snes_max_it": 20},
 }
+#: solver.jacobian = "matrix-free": as reuse-lu, but GMRES multiplies by finite differences of
+#: the residual (PETSc's -snes_mf_operator): the Jacobian is assembled only where the LU is
+#: refreshed. A product costs one residual (13 ms on the default cavity-2d box against 25 ms for
+#: the assembled matrix's MatMult and 0.7 s for its assembly). GMRES stops at 1e-5: finite
+#: differences of relative step 1e-8 cannot resolve 1e-8; 1e-5 costs the 1D cavity scene 2 % more
+#: Newton iterations than the exact solve, 1e-3 12 % (README, "Matrix-free products")
+REUSE_OPTIONS["matrix-free"] = {**REUSE_OPTIONS["reuse-lu"], "snes_mf_operator": True, "ksp_rtol": 1e-5}
 
 
 class FactorReuse:
@@ -200,6 +207,8 @@ class FactorReuse:
     mode "reuse-lu": the Jacobian is assembled every iteration and solved by GMRES
     preconditioned by the kept LU (the copy P of the Jacobian at a refresh; PETSc refactorises
     only when P has changed); refreshed when GMRES needed more than `max_its` iterations or failed.
+    mode "matrix-free": as reuse-lu with the operator a finite-difference product of the
+    residual (a PETSc MFFD matrix A): the Jacobian is assembled into P at a refresh only.
     mode "modified-newton": the Jacobian itself is kept (not even assembled) and its LU applied
     (modified Newton, as ode15s does); refreshed when the residual norm contracted by less
     than `rate` in one iteration."""
@@ -211,12 +220,19 @@ class FactorReuse:
         self.fnorm = None
         problem.assemblies.setdefault("factorisations", 0)
         self.want = True                       # the first Jacobian is factorised
-        P = problem.create_matrix() if mode == "reuse-lu" else A
+        P = problem.create_matrix() if mode == "reuse-lu" else A   # matrix-free: A becomes P
         ts.setIJacobian(self.ijacobian, A, P)
         ts.getSNES().setMonitor(self._monitor)
         problem._keep.append(self)
 
     def ijacobian(self, ts, t, x, xdot, a, A, P):
+        if A.getType() == PETSc.Mat.Type.MFFD:           # matrix-free: P assembled at a refresh only
+            if self.want:
+                self.problem.ijacobian(ts, t, x, xdot, a, P, P)
+                self.problem.assemblies["factorisations"] += 1
+                self.want = False
+            A.assemble()                                 # the finite differences' new base point
+            return True
         if self.mode == "reuse-lu" or self.want:     # modified Newton: the kept Jacobian unassembled
             self.problem.ijacobian(ts, t, x, xdot, a, A, A)
         if self.want:
@@ -233,7 +249,7 @@ class FactorReuse:
                 self.failures = self.ts.getSNESFailures()
                 self.want = True
             return
-        if self.mode == "reuse-lu":
+        if self.mode in ("reuse-lu", "matrix-free"):
             ksp = snes.getKSP()
             if ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > self.max_its:
                 self.want = True

@@ -3,7 +3,9 @@ against the plain Newton method with a fresh Jacobian and LU per iteration, on t
 through the cavities' opening (t = 4e-3), where the damage switches on and Newton works hardest.
 
 reuse-lu solves the same Newton systems (GMRES to 1e-8 on the current Jacobian), so its steps
-and results must be the fresh method's; modified Newton (the Jacobian kept as well) takes other
+and results must be the fresh method's; matrix-free solves them inexactly (GMRES to 1e-5 on
+finite-difference products of the residual), so its steps must be the fresh method's within 2 %
+and its results within the Newton tolerance; modified Newton (the Jacobian kept as well) takes other
 iterates and steps, so its results must agree within the scene's accuracy (README "Presets":
 count exact, packing phi_s within 1e-3, width within 3 %)."""
 import pytest
@@ -13,13 +15,14 @@ from engine import records, scene
 from engine.stepping import FactorReuse
 
 EARLY = ["time.t_end=0.004", "time.output_times=[0.001, 0.002, 0.004]"]
+MODES = ("fresh", "reuse-lu", "matrix-free", "modified-newton")
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = run_scenes(tmp_path_factory, "reuse", {
-        j: scene.load("cavity", EARLY + [f"solver.jacobian={j}"]) for j in ("fresh", "reuse-lu", "modified-newton")})
-    return {j: records.read_summary(f"{base}/{j}") for j in ("fresh", "reuse-lu", "modified-newton")}
+        j: scene.load("cavity", EARLY + [f"solver.jacobian={j}"]) for j in MODES})
+    return {j: records.read_summary(f"{base}/{j}") for j in MODES}
 
 
 def _metrics(s):
@@ -42,6 +45,27 @@ def test_kept_lu_takes_the_fresh_newton_steps(runs):
         assert mr[t]["cavities"] == mf[t]["cavities"]
         assert mr[t]["packing_phi_s"] == pytest.approx(mf[t]["packing_phi_s"], abs=1e-8)
         assert mr[t]["cavity_width_mean"] == pytest.approx(mf[t]["cavity_width_mean"], abs=1e-9)
+
+
+def test_matrix_free_assembles_only_the_preconditioner(runs):
+    """The Jacobian assembled only where the LU is refreshed, GMRES on finite-difference
+    products otherwise; the steps and results of the fresh method (the Newton tolerance,
+    snes_rtol 1e-6, bounds the difference). Measured (1 rank): 197 steps (43 rejected) as fresh,
+    922 Newton iterations against 906, 182 Jacobians and factorisations, 5.9 GMRES iterations per
+    Newton iteration; counts and widths equal, packing to 7e-8."""
+    f, m = runs["fresh"], runs["matrix-free"]
+    assert m["status"] == "completed"
+    assert m["jacobian_assemblies"] == m["factorisations"] < 0.5 * m["newton_iterations"]
+    assert m["linear_iterations"] > 2 * m["newton_iterations"]
+    assert abs(m["steps"] - f["steps"]) <= 0.02 * f["steps"]
+    assert abs(m["newton_iterations"] - f["newton_iterations"]) <= 0.05 * f["newton_iterations"]
+    mf, mm = _metrics(f), _metrics(m)
+    for t in mf:
+        assert mm[t]["cavities"] == mf[t]["cavities"] >= 6
+        assert mm[t]["packing_phi_s"] == pytest.approx(mf[t]["packing_phi_s"], abs=1e-6)
+        assert mm[t]["cavity_width_mean"] == pytest.approx(mf[t]["cavity_width_mean"], abs=1e-9)
+    for k in ("gas", "solid"):
+        assert abs(m["conserved"]["relative_drift"][k]) < 1e-10
 
 
 def test_modified_newton_keeps_the_scene_accuracy(runs):
@@ -85,7 +109,7 @@ class _TS:
         return self.failures
 
 
-@pytest.mark.parametrize("mode", ["reuse-lu", "modified-newton"])
+@pytest.mark.parametrize("mode", ["reuse-lu", "matrix-free", "modified-newton"])
 def test_refresh_rules(mode):
     """When the factorisation is refreshed: after a failed Newton solve (at the retry's first
     iteration), after a poor GMRES solve (reuse-lu), after a poor contraction (modified Newton);
@@ -103,7 +127,7 @@ def test_refresh_rules(mode):
     keeper.want = False
     keeper._monitor(snes, 0, 1.0)                    # the same failure is not counted twice
     assert not keeper.want
-    if mode == "reuse-lu":
+    if mode in ("reuse-lu", "matrix-free"):
         snes.ksp.its = 9
         keeper._monitor(snes, 1, 0.1)
         assert keeper.want
