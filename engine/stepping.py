@@ -233,6 +233,8 @@ class FactorReuse:
                 self.want = False
             A.assemble()                                 # the finite differences' new base point
             return True
+        if self.mode == "matrix-free":                   # -snes_mf_operator switched off: A is P,
+            self.want = True                             # refactorised every iteration (fresh)
         if self.mode == "reuse-lu" or self.want:     # modified Newton: the kept Jacobian unassembled
             self.problem.ijacobian(ts, t, x, xdot, a, A, A)
         if self.want:
