@@ -84,7 +84,7 @@ class Problem:
     @property
     def names(self) -> list:
         """Every sub-space of W in order: the model's fields, then the frame's multipliers."""
-        return list(self.model.fields) + [m for _, m, _, _ in self.frames]
+        return list(self.model.fields) + self.multipliers
 
     @property
     def multipliers(self) -> list:
@@ -329,10 +329,10 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
                                           shape=(mesh.geometry.dim,) if shape == "vector" else None))
     flags = meshes.periodic(scene.mesh)
     means = model.held_means(scene.solver.get("frame", "pin"), flags)
+    vector = {name: model.elements.get(name, ("scalar",))[0] == "vector" for name in means}
     for name in means:       # the multipliers of the means: one number per component (tied below)
-        vector = model.elements.get(name, ("scalar",))[0] == "vector"
         elements.append(basix.ufl.element("Lagrange", mesh.basix_cell(), 0, discontinuous=True,
-                                          shape=(mesh.geometry.dim,) if vector else None))
+                                          shape=(mesh.geometry.dim,) if vector[name] else None))
     W = dolfinx.fem.functionspace(mesh, basix.ufl.mixed_element(elements))
     tags = meshes.facet_tags(mesh) if (scene.boundary or model.boundary) else None
     pins = [] if means else pinned_conditions(model, W, flags, scene.solver.get("pin_at") or None)
@@ -376,11 +376,10 @@ def build(scene: Scene, comm=MPI.COMM_WORLD, mesh: dolfinx.mesh.Mesh | None = No
     volume = float(np.prod([b - a for a, b in meshes.bounding_box(mesh)]))   # the periodic box's
     for k, name in enumerate(means):
         i, n = model.fields.index(name), mesh.geometry.dim
-        vector = model.elements.get(name, ("scalar",))[0] == "vector"
-        c = dolfinx.fem.Constant(mesh, np.zeros(n, dtype=PETSc.ScalarType) if vector else PETSc.ScalarType(0))
+        c = dolfinx.fem.Constant(mesh, np.zeros(n, dtype=PETSc.ScalarType) if vector[name] else PETSc.ScalarType(0))
         forms = dataclasses.replace(forms, residual=forms.residual + frame_terms(us[i], vs[i], us[nf + k], vs[nf + k], c))
         frames.append((name, f"lambda_{name}", c,
-                       [compile_form(us[i][j] / volume * ufl.dx) for j in range(n)] if vector else
+                       [compile_form(us[i][j] / volume * ufl.dx) for j in range(n)] if vector[name] else
                        [compile_form(us[i] / volume * ufl.dx)]))
     if source is not None:
         extra = {"ds": ds} if "ds" in inspect.signature(source).parameters else {}
