@@ -108,6 +108,20 @@ def _set_of_runs_options(p, default_output: str) -> None:
     p.add_argument("--quiet", "-q", action="store_true")
 
 
+def _check_ranks_per_run(n: int) -> None:
+    """--ranks-per-run: the launch's ranks (mpirun -n N) must split into groups of n (SceneError if
+    not: 2 asked of a 1-rank launch would otherwise run every member on 1 rank without a word)."""
+    from engine.scene import SceneError
+    world = int(os.environ.get("OMPI_COMM_WORLD_SIZE", os.environ.get("PMI_SIZE", "1")))
+    if n < 1:
+        raise SceneError(f"--ranks-per-run {n}: a member needs at least 1 rank")
+    if n > world or world % n:
+        how = f"launch it as mpirun -n {n} python -m solver ..." if n > world else \
+            f"launch {n * (world // n)} or {n * (world // n + 1)} ranks, or choose a divisor of {world}"
+        raise SceneError(f"--ranks-per-run {n}: this launch has {world} rank{'s' if world > 1 else ''}, "
+                         f"which do not split into groups of {n} ({how})")
+
+
 def _preset_option(p) -> None:
     p.add_argument("--preset", help="numerical preset of the scene: default, or one the scene defines "
                                     "(fast, accurate; see README 'Presets'); same as --set preset=NAME")
@@ -271,6 +285,8 @@ def main(argv=None) -> int:
         before anything is written; then start PETSc with the options after '--' and run action."""
         try:
             check()
+            if hasattr(args, "ranks_per_run"):
+                _check_ranks_per_run(args.ranks_per_run)
             if args.output:
                 _check_output_dir(args.output, "--output")
         except scenes.SceneError as e:

@@ -34,3 +34,17 @@ def test_help_and_scenes():
     for args in (["--help"], ["run", "--help"], ["scenes", "--help"], ["plot", "--help"]):
         assert run_cli(*args).stdout.strip()
     assert "gas-liquid" in run_cli("scenes").stdout
+
+
+@pytest.mark.parametrize("command", [["sweep", "deformability"], ["study", "cavity-size", "--D", "2", "--members", "1"]])
+@pytest.mark.parametrize("n", [2, 0])
+def test_ranks_per_run_beyond_the_launch_refused(tmp_path, command, n):
+    """--ranks-per-run 2 on a 1-rank launch (no mpirun) is refused before anything runs, not run
+    on 1 rank per member without a word (session 26: a study meant for 2 ranks ran on 1)."""
+    out = tmp_path / "out"
+    p = run_cli(*command, "--ranks-per-run", str(n), "--output", str(out), check=False)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"--ranks-per-run {n}" in lines[0], p.stderr
+    assert (n == 0) or "mpirun -n 2" in lines[0], p.stderr
+    assert not out.exists()
