@@ -76,6 +76,9 @@ class RunState:
         out["factorisations"] = done.get("factorisations", done["jacobian"]) + self.base.get("factorisations", 0)
         if "predictor_cuts" in done:       # stepping.admissible_predictor
             out["predictor_cuts"] = done["predictor_cuts"] + self.base.get("predictor_cuts", 0)
+        if "algebraic_factorisations" in done:   # the output re-solves' (problem.KeptFactor)
+            out["algebraic_factorisations"] = done["algebraic_factorisations"] + \
+                self.base.get("algebraic_factorisations", 0)
         return out
 
 

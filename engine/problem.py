@@ -42,6 +42,29 @@ def compile_expression(e, V):
     return dolfinx.fem.Expression(e, V.element.interpolation_points(), jit_options={"timeout": JIT_TIMEOUT})
 
 
+class KeptFactor:
+    """The LU of a Newton solver kept across its iterations and solves: the Jacobian is assembled
+    every iteration and solved by GMRES preconditioned by the LU of P, a copy of the Jacobian
+    taken when `want` is set (PETSc refactorises only when P has changed). Problem.solve_algebraic
+    sets `want` after a solve that failed (and solves again) or needed more than `max_its` GMRES
+    iterations per Newton iteration. Measured on the output re-solves of cavity-2d (README,
+    "Outputs with a kept factorisation")."""
+
+    max_its = 10
+
+    def __init__(self, A: PETSc.Mat, counts: dict):
+        self.P = A.duplicate(copy=True)
+        self.want = True
+        self.counts = counts                 # Problem.assemblies: "algebraic_factorisations"
+        counts.setdefault("algebraic_factorisations", 0)
+
+    def update(self, J: PETSc.Mat) -> None:
+        if self.want:
+            J.copy(self.P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            self.counts["algebraic_factorisations"] += 1
+            self.want = False
+
+
 @dataclass
 class Problem:
     scene: Scene
@@ -71,6 +94,7 @@ class Problem:
     newton: object = None                   # stepping.NewtonWitness of the current TS: where Newton failed
     _algebraic: tuple | None = None
     _undrained: tuple | None = None
+    _kept_factor: KeptFactor | None = None    # the algebraic solver's (solve_algebraic)
     _keep: list = field(default_factory=list)     # compiled forms and PETSc objects of the solvers above
 
     @property
@@ -114,7 +138,24 @@ class Problem:
         consistent algebraic fields at interpolated output times. Returns Newton iterations."""
         if self._algebraic is None:
             self._algebraic = self._make_algebraic_solver()
-        return self._solve(self._algebraic, "the algebraic equations")
+        snes, x = self._algebraic
+        kept = self._kept_factor
+        if kept is None:
+            return self._solve(self._algebraic, "the algebraic equations")
+        start = x.duplicate()
+        self.get_state(start)
+        try:
+            its = self._solve(self._algebraic, "the algebraic equations")
+        except RuntimeError:
+            # the kept factorisation no longer serves (GMRES failed): a fresh one, from the same start
+            self.set_state(start)
+            kept.want = True
+            its = self._solve(self._algebraic, "the algebraic equations")
+        finally:
+            start.destroy()
+        if snes.getLinearSolveIterations() > kept.max_its * max(1, its):
+            kept.want = True                 # slow: the next re-solve factorises afresh
+        return its
 
     def solve_undrained(self) -> int:
         """The undrained equilibrium of the current state: every equation with the fluxes
@@ -168,16 +209,19 @@ class Problem:
         hold = sum(ufl.inner(us[i] - u0s[i], vs[i]) * ufl.dx
                    for i, f in enumerate(self.names) if f not in solved)
         R = ufl.replace(self.forms.residual, {v: keep}) + hold
-        return self._newton(R, "algebraic_", model.algebraic_mumps)
+        return self._newton(R, "algebraic_", model.algebraic_mumps, keep=True)
 
-    def _newton(self, R, prefix: str, mumps=None):
+    def _newton(self, R, prefix: str, mumps=None, keep: bool = False):
         """A Newton solver (MUMPS LU, tight tolerances) of the form R(u) = 0 on the constrained space;
         mumps: MUMPS controls of its factorisation, {"cntl_1": 0.0, "icntl_7": 5, ...}, set on this
-        solver's factor only (the options database would carry them to every later solver)."""
+        solver's factor only (the options database would carry them to every later solver).
+        keep: GMRES preconditioned by an LU kept across iterations and solves (KeptFactor: the
+        output re-solves, at states close to each other), refactorised when asked (kept.want)."""
         W = self.W
         Rf = compile_form(R)
         Jf = compile_form(ufl.derivative(R, self.u, ufl.TrialFunction(W)))
         F, A = self.create_vector(), dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0)
+        kept = KeptFactor(A, self.assemblies) if keep else None
 
         def fun(snes, x, F):
             self.set_state(x)
@@ -189,14 +233,21 @@ class Problem:
 
         def jacf(snes, x, J, P):
             self.set_state(x)
-            dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0, A=P)
+            dolfinx_mpc.assemble_matrix(Jf, self.mpc, bcs=self.bcs, diagval=1.0, A=J)
+            if kept:
+                kept.update(J)
 
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix(prefix)
         snes.setFunction(fun, F)
-        snes.setJacobian(jacf, A, A)
+        snes.setJacobian(jacf, A, kept.P if kept else A)
         snes.setTolerances(rtol=1e-12, atol=1e-11, max_it=50)
-        snes.getKSP().setType("preonly")
+        if kept:
+            snes.getKSP().setType("gmres")
+            snes.getKSP().setTolerances(rtol=1e-10, atol=1e-14, max_it=kept.max_its * 4)
+            self._kept_factor = kept
+        else:
+            snes.getKSP().setType("preonly")
         pc = snes.getKSP().getPC()
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
@@ -208,7 +259,7 @@ class Problem:
             opts.getInt(f"{prefix}mat_mumps_icntl_14")
         snes.setFromOptions()
         if mumps:
-            snes.getKSP().setOperators(A, A)
+            snes.getKSP().setOperators(A, kept.P if kept else A)
             pc.setFactorSetUpSolverType()
             factor = pc.getFactorMatrix()
             setters = {"cntl": factor.setMumpsCntl, "icntl": factor.setMumpsIcntl}
@@ -217,7 +268,7 @@ class Problem:
                 if kind not in setters or not n.isdigit():
                     raise ValueError(f"MUMPS control {key!r}: expected cntl_<n> or icntl_<n>")
                 setters[kind](int(n), value)
-        self._keep.append((Rf, Jf, F, A))
+        self._keep.append((Rf, Jf, F, A, kept))
         return snes, self.create_vector()
 
     def n_owned(self):

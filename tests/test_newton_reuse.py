@@ -8,6 +8,7 @@ finite-difference products of the residual), so its steps must be the fresh meth
 and its results within the Newton tolerance; modified Newton (the Jacobian kept as well) takes other
 iterates and steps, so its results must agree within the scene's accuracy (README "Presets":
 count exact, packing phi_s within 1e-3, width within 3 %)."""
+import numpy as np
 import pytest
 
 from conftest import run_scenes
@@ -137,3 +138,62 @@ def test_refresh_rules(mode):
     else:
         keeper._monitor(snes, 1, 0.6)                # contracted by 0.6 > 0.5
         assert keeper.want
+
+
+# --- the output re-solves: the LU kept across outputs (engine.problem.KeptFactor) -------------
+OUTPUTS = ["time.t_end=0.002", "time.output_times=[%s]" % ", ".join(f"{1e-4 * k:.4f}" for k in range(2, 20))]
+RESOLVED = ("d", "nu_g", "nu_l", "phi_g", "phi")
+
+
+@pytest.fixture(scope="module")
+def output_runs(tmp_path_factory):
+    """The cavity scene through its opening with 18 interpolated outputs, their algebraic fields
+    re-solved: with the kept LU (the default), with a fresh LU at every Newton iteration (the
+    plain Newton method: the reference), and with GMRES allowed a single iteration, so that a
+    kept LU that is not exact fails and the re-solve falls back to a fresh one."""
+    from petsc4py import PETSc
+
+    from engine import problem
+    sc = scene.load("cavity", OUTPUTS)
+    kept = run_scenes(tmp_path_factory, "outkept", {"kept": sc})
+    update = problem.KeptFactor.update
+
+    def fresh(self, J):
+        self.want = True
+        update(self, J)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(problem.KeptFactor, "update", fresh)
+        ref = run_scenes(tmp_path_factory, "outfresh", {"fresh": sc})
+    opts = PETSc.Options()
+    opts["algebraic_ksp_max_it"] = 1
+    try:
+        one = run_scenes(tmp_path_factory, "outone", {"one": sc})
+    finally:
+        opts.delValue("algebraic_ksp_max_it")
+    return {"kept": f"{kept}/kept", "fresh": f"{ref}/fresh", "one": f"{one}/one"}
+
+
+@pytest.mark.parametrize("run", ["kept", "one"])
+def test_output_resolves_with_a_kept_lu_equal_fresh_newton(output_runs, run):
+    """Measured (1 rank): 5 factorisations for the 19 re-solves (the start's among them) against
+    33 with a fresh LU per Newton iteration, the fields at every output equal to 6e-14. With GMRES
+    held to one iteration a stale LU fails and the re-solve falls back to a fresh one (16
+    factorisations): the same fields, and no output left to TS's interpolant."""
+    from engine import fields
+    s, f = records.read_summary(output_runs[run]), records.read_summary(output_runs["fresh"])
+    assert s["status"] == f["status"] == "completed"
+    assert s["outputs_interpolated"] == f["outputs_interpolated"] == []
+    assert (s["steps"], s["rejected"]) == (f["steps"], f["rejected"])
+    assert [m["t"] for m in s["metrics"]] == [m["t"] for m in f["metrics"]]
+    n_kept, n_fresh = s["algebraic_factorisations"], f["algebraic_factorisations"]
+    assert n_fresh >= len(s["metrics"])                 # at least one per re-solve
+    if run == "kept":
+        assert n_kept < 0.3 * n_fresh
+    else:
+        assert records.read_summary(output_runs["kept"])["algebraic_factorisations"] < n_kept
+    for name in RESOLVED:
+        t1, _, v1 = fields.read(output_runs[run], name)
+        t2, _, v2 = fields.read(output_runs["fresh"], name)
+        assert np.allclose(t1, t2, rtol=0, atol=1e-15)
+        assert np.max(np.abs(v1 - v2)) < 1e-9, name
+        assert np.max(np.abs(v2[-1] - v2[0])) > 1e-2, name      # not a trivial run
