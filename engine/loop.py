@@ -74,11 +74,10 @@ class RunState:
             out[f"{k}_assemblies"] = done[k] + self.base.get(f"{k}_assemblies", 0)
         # a factorisation per Jacobian, unless solver.jacobian keeps them (stepping.FactorReuse)
         out["factorisations"] = done.get("factorisations", done["jacobian"]) + self.base.get("factorisations", 0)
-        if "predictor_cuts" in done:       # stepping.admissible_predictor
-            out["predictor_cuts"] = done["predictor_cuts"] + self.base.get("predictor_cuts", 0)
-        if "algebraic_factorisations" in done:   # the output re-solves' (problem.KeptFactor)
-            out["algebraic_factorisations"] = done["algebraic_factorisations"] + \
-                self.base.get("algebraic_factorisations", 0)
+        # stepping.admissible_predictor; the output re-solves' LU (problem.KeptFactor)
+        for k in ("predictor_cuts", "algebraic_factorisations"):
+            if k in done:
+                out[k] = done[k] + self.base.get(k, 0)
         return out
 
 

@@ -130,7 +130,10 @@ def _start_from(scene, ckpt_path, outdir, comm, progress):
                          [{"segment": segment, "t": t, "step": step, "ranks": comm.size, "changed": changed,
                            "petsc_options": list(records.PETSC_COMMAND_LINE)}]}
     progress.message(f"restart from {ckpt} at t = {t:.6e} (step {step}) on {comm.size} rank(s)")
-    return problem, t, meta["dt"], meta["counts"], segment, extra, prev.get("wall_time", 0.0)
+    # the checkpoint's last step size, unless the restart sets solver.dt0 (after a collapse the
+    # checkpoint of the last good state holds the last dt tried, e.g. 3e-28)
+    dt = scene.solver["dt0"] if "solver.dt0" in changed else meta["dt"]
+    return problem, t, dt, meta["counts"], segment, extra, prev.get("wall_time", 0.0)
 
 
 def _run(scene, outdir, restart, quiet, comm, wall0) -> int:

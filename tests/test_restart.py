@@ -1,5 +1,6 @@
 """Checkpoint/restart: a run killed with SIGKILL and restarted from its last checkpoint,
 on 2 ranks and on 1 rank, reaches the final state of an uninterrupted run."""
+import json
 import os
 import shutil
 import signal
@@ -198,3 +199,20 @@ def test_restart_numerics_recorded_per_segment(small_run, tmp_path):
     assert second["segment"] == 1 and second["t"] == pytest.approx(2e-4) and second["step"] > 0
     assert second["changed"] == {"solver.rtol": [1e-3, 2e-3], "time.t_end": [2e-4, 3e-4]}
     assert s["fields_files"] == ["fields.xdmf", "fields.r1.xdmf"]
+
+
+def test_restart_step_is_the_checkpoints_unless_dt0_is_set(small_run, tmp_path):
+    """A restart takes its first step with the checkpoint's dt; `--set solver.dt0=...` replaces it
+    (after a collapse the checkpoint of the last good state holds the last dt tried, 3e-28 in
+    session 26's D = 2 seed 2, from which no restart could grow back in useful time)."""
+    for label, sets in (("kept", []), ("dt0", ["--set", "solver.dt0=1e-9"])):
+        out = _copy(small_run, tmp_path / label)
+        t_ck = summary(out)["t_final"]
+        dt_ck = json.loads((_steps(out)[-1] / "meta.json").read_text())["dt"]
+        run_cli("run", "--restart", str(out), "--set", "time.t_end=0.00025", *sets, "--quiet", timeout=60)
+        times = [t for t, _ in summary(out)["free_energy"] if t > t_ck * (1 + 1e-12)]
+        first = times[0] - t_ck
+        if sets:
+            assert first == pytest.approx(1e-9, rel=1e-6)
+        else:       # measured: 5.6e-7, a quarter of the checkpoint's 2.26e-6 (one rejection)
+            assert 0.2 * dt_ck <= first <= dt_ck * (1 + 1e-9) and first > 100 * 1e-9, (first, dt_ck)
