@@ -118,8 +118,8 @@ def _check_ranks_per_run(n: int) -> None:
     if n > world or world % n:
         how = f"launch it as mpirun -n {n} python -m solver ..." if n > world else \
             f"launch {n * (world // n)} or {n * (world // n + 1)} ranks, or choose a divisor of {world}"
-        raise SceneError(f"--ranks-per-run {n}: this launch has {world} rank{'s' if world > 1 else ''}, "
-                         f"which do not split into groups of {n} ({how})")
+        raise SceneError(f"--ranks-per-run {n}: {world} rank{'s' if world > 1 else ''} launched, not a multiple "
+                         f"of {n} ({how})")
 
 
 def _preset_option(p) -> None:
