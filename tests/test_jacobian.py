@@ -40,6 +40,11 @@ def _vector(pb, rng, dofs, scale):
     return v
 
 
+def _size(x, dofs, comm) -> float:
+    """The largest |value| of a field over all ranks (1e-3 for a field that is zero)."""
+    return comm.allreduce(float(np.abs(x.getArray()[dofs]).max(initial=0.0)), op=MPI.MAX) or 1e-3
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_jacobian_is_the_derivative_of_the_residual(case):
     name = case.removesuffix("-pin")
@@ -57,7 +62,7 @@ def test_jacobian_is_the_derivative_of_the_residual(case):
     for f in pb.names:                        # off the base state: each field moved by 2 % of its size
         dofs = pb.field_dofs(f)
         dofs = dofs[dofs < n]
-        size = comm.allreduce(float(np.abs(x.getArray()[dofs]).max(initial=0.0)), op=MPI.MAX) or 1e-3
+        size = _size(x, dofs, comm)
         dx.axpy(1.0, _vector(pb, rng, dofs, 0.02 * size))
         xd.axpy(1.0, _vector(pb, rng, dofs, 0.1 * size))
     for _ in range(12):                       # halved until admissible (a thin box's displacement)
@@ -82,7 +87,7 @@ def test_jacobian_is_the_derivative_of_the_residual(case):
     for f in pb.names:
         dofs = pb.field_dofs(f)
         dofs = dofs[dofs < n]
-        size = comm.allreduce(float(np.abs(x.getArray()[dofs]).max(initial=0.0)), op=MPI.MAX) or 1e-3
+        size = _size(x, dofs, comm)
         v = _vector(pb, rng, dofs, 1e-2 * size)
         Jv = pb.create_vector()
         A.mult(v, Jv)
