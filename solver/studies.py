@@ -105,6 +105,26 @@ def continuation(source: Path | None, name: str, verify: bool = True) -> Path | 
         return None
 
 
+#: a member's own run that a re-run continues from its last checkpoint: SIGINT/SIGTERM
+#: (interrupted), solver.max_steps (stopped) or kill -9 (the summary still says running)
+RESUMABLE = ("interrupted", "stopped", "running")
+
+
+def resumable(out: Path, sc) -> Path | None:
+    """The member's own last intact checkpoint in out, if its run there ended unfinished
+    (RESUMABLE) with the physics and mesh the member asks for now (a restart can change only
+    time.*, solver.* and checkpoint.*); None: the member runs from t = 0."""
+    if (records.read_summary(out) or {}).get("status") not in RESUMABLE:
+        return None
+    from engine import checkpoint
+    try:
+        ckpt = checkpoint.find(out)[0]
+    except FileNotFoundError:
+        return None
+    fixed, _ = scenes.restart_changes(records.read_meta(ckpt)["scene"], sc.as_dict())
+    return None if _real(fixed) else ckpt
+
+
 def check_continuation(members, source: Path, outdir: Path) -> None:
     """Refuse (SceneError, before anything runs) a --continue-from that is the output itself, does
     not exist, or whose members ran other physics or another mesh than the members ask for now
@@ -131,7 +151,9 @@ def check_continuation(members, source: Path, outdir: Path) -> None:
 def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WORLD, quiet=False,
                 keep_failed: bool = False, continue_from: Path | None = None) -> list[dict]:
     """Run every (name, scene) member into outdir/name; returns one row per member (all ranks).
-    A member that completed before is kept; with keep_failed, so is one that failed.
+    A member that completed before is kept; with keep_failed, so is one that failed. One whose
+    run there was interrupted, stopped at solver.max_steps or killed continues from its own last
+    checkpoint (resumable; with other physics it runs again from t = 0).
     continue_from: a study directory whose members (the same names) are continued by a restart
     from their last checkpoint (engine restarts keep their metrics, so formation stays in the
     record), the ones that failed or are missing there run from t = 0."""
@@ -156,7 +178,7 @@ def run_members(members, outdir: Path, ranks_per_run: int = 1, comm=MPI.COMM_WOR
         if before == "completed" or keep_failed and before == "failed":
             status = f"{before} (kept)"
         else:
-            ckpt = continuation(continue_from, name) if sub.rank == 0 else None
+            ckpt = (resumable(out, sc) or continuation(continue_from, name)) if sub.rank == 0 else None
             ckpt = sub.bcast(str(ckpt) if ckpt else None, root=0)
             try:
                 code = run(sc, out, restart=ckpt, quiet=True, comm=sub)
@@ -300,7 +322,8 @@ def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name
 def tally(rows, names) -> tuple[int, int, int]:
     """(completed, failed, unfinished) of the members `names`, from run_members' rows: failed is a
     run that stopped on its own with an error (status failed, exit 1); unfinished one that was
-    interrupted (SIGTERM: a re-run continues it), stopped at solver.max_steps, or not reached
+    interrupted (SIGTERM), stopped at solver.max_steps (a re-run continues both from their
+    checkpoints: run_members), left running by kill -9, or not reached
     (a study stops at its first interrupted member)."""
     status = {r["member"]: str(r["status"]) for r in rows}
     completed = sum(1 for n in names if status.get(n) == "completed")

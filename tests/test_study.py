@@ -237,6 +237,36 @@ def test_an_interrupted_member_stops_the_study(tmp_path, monkeypatch):
     assert rows[0]["status"] == "exit 143"
 
 
+def test_a_rerun_continues_an_unfinished_member_from_its_own_checkpoint(tmp_path):
+    """A member stopped at solver.max_steps (as one interrupted or killed) is continued by the
+    re-run from its own last checkpoint, not run again from t = 0 (until session 27 it was: a
+    killed 2D member lost its 20 minutes). Seed 1 of the 1D cavity scene, stopped at step 60 of
+    147 and re-run: a second segment from where it stopped, the step count carried on, and the
+    unbroken run's end (cavity count, width to the time tolerance). Stopped again and re-run
+    with other physics, it starts from t = 0."""
+    out, direct = tmp_path / "study", tmp_path / "direct"
+    base = ["study", "cavity-size", "--D", "2", "--members", "1", "--quiet", "--set", "time.t_end=0.002",
+            "--set", "time.output_times=[0.001, 0.002]"]
+    member = out / "D=2" / "seed=001"
+    p = run_cli(*base, "--set", "solver.max_steps=60", "--output", str(out), check=False)
+    stopped = summary(member)
+    assert p.returncode == 1 and stopped["status"] == "stopped" and stopped["steps"] == 60, p.stderr
+    run_cli(*base, "--output", str(out))
+    s = summary(member)
+    assert s["status"] == "completed" and s["t_final"] == pytest.approx(0.002)
+    assert [g["t"] for g in s["segments"]] == [0.0, pytest.approx(stopped["t_final"])]
+    assert s["steps"] > 60
+    run_cli(*base, "--output", str(direct))
+    end, unbroken = s["metrics"][-1], summary(direct / "D=2" / "seed=001")["metrics"][-1]
+    assert end["cavities"] == unbroken["cavities"] > 0
+    assert end["cavity_width_mean"] == pytest.approx(unbroken["cavity_width_mean"], rel=0.02)
+    other = tmp_path / "other"
+    run_cli(*base, "--set", "solver.max_steps=5", "--output", str(other), check=False)
+    p = run_cli(*base, "--set", "solver.max_steps=8", "--set", "chi_gl=3.4", "--output", str(other), check=False)
+    s = summary(other / "D=2" / "seed=001")
+    assert s["status"] == "stopped" and s["steps"] == 8 and [g["t"] for g in s["segments"]] == [0.0], p.stderr
+
+
 def test_a_study_continues_the_members_of_another(tmp_path):
     """--continue-from: a study at formation taken further. Seed 1 of the 1D cavity scene ran to
     1e-3 in the first study; the second continues it from that checkpoint to 2e-3 (a second
