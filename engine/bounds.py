@@ -3,6 +3,7 @@ positive, at the nodes of the unknowns' element, with the place of each minimum.
 from __future__ import annotations
 
 import numpy as np
+from mpi4py import MPI
 
 
 def minima(problem) -> dict:
@@ -59,6 +60,20 @@ def largest_residual(problem, F) -> str:
     if value < 0:
         return "no unknowns"
     return f"largest residual {name} at {where(coords)} ({value:.3e})"
+
+
+def residual_norms(problem, F, most: int = 4) -> str:
+    """The 2-norm of a residual vector F (owned entries) in each field, the `most` largest first
+    (fields whose part is 0 left out, a NaN counted as inf): which equations a failed Newton solve
+    could not bring down. Collective."""
+    values = np.nan_to_num(F.getArray(readonly=True)[: problem.n_owned()], nan=np.inf)
+    squares = []
+    for name in problem.names:
+        dofs = problem.field_dofs(name)
+        squares.append(float(np.sum(values[dofs[dofs < values.size]] ** 2)))
+    totals = np.sqrt(problem.comm.allreduce(np.array(squares), op=MPI.SUM))
+    order = [i for i in np.argsort(-totals, kind="stable") if totals[i] > 0][:most]
+    return "|F| by field: " + (", ".join(f"{problem.names[i]} {totals[i]:.3e}" for i in order) or "0")
 
 
 def where(coords) -> str:

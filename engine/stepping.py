@@ -289,7 +289,8 @@ class NewtonWitness:
             self.failures = self.ts.getSNESFailures()
             self.failed = (f"the last failed Newton solve (from t = {self.t:.6e}, dt {self.dt:.3e}) stopped "
                            f"after {self.its} iterations at |F| = {self.fnorm:.3e}, "
-                           f"{bounds.largest_residual(self.problem, self.F)}")
+                           f"{bounds.largest_residual(self.problem, self.F)}; "
+                           f"{bounds.residual_norms(self.problem, self.F)}")
         return self.failed
 
 

@@ -111,18 +111,22 @@ def _two_states(strip):
 
 def test_largest_residual_is_named_and_placed(strip):
     """bounds.largest_residual (what a failed Newton solve reports): the field and node of the
-    largest |entry|, the sign ignored; a NaN entry is the largest (inf) at its node."""
+    largest |entry|, the sign ignored; a NaN entry is the largest (inf) at its node. And
+    bounds.residual_norms: each field's part of |F|, largest first."""
     before, after = _two_states(strip)
     F = before.copy()
     F.axpy(-1.0, after)                          # -1e-3 in u_s at (0.5, H), -1e-4 in phi at (0.25, 0)
     said = bounds.largest_residual(strip, F)
     assert said == "largest residual u_s at x = (0.500000, 0.250000) (1.000e-03)", said
+    said = bounds.residual_norms(strip, F)      # the other fields' parts are 0: left out
+    assert said == "|F| by field: u_s 1.000e-03, phi 1.000e-04", said
     a = F.getArray()                             # owned entries (on the rank that owns the node)
     phi_dofs = strip.field_dofs("phi")
     phi_dofs = phi_dofs[phi_dofs < a.size]
     a[phi_dofs[np.abs(a[phi_dofs]) > 0]] = np.nan
     said = bounds.largest_residual(strip, F)
     assert said == "largest residual phi at x = (0.250000, 0.000000) (inf)", said
+    assert bounds.residual_norms(strip, F) == "|F| by field: phi inf, u_s 1.000e-03"
 
 
 def test_fastest_change_is_named_and_placed(strip):

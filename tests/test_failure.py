@@ -29,6 +29,7 @@ def test_failed_run_reports_and_keeps_checkpoint(tmp_path):
     # where Newton stopped: the last failed solve's iterations, |F| and its largest residual
     assert "the last failed Newton solve (from t = 0.000000e+00, dt " in s["reason"], s["reason"]
     assert " iterations at |F| = " in s["reason"] and ", largest residual phi_g at x = " in s["reason"]
+    assert "; |F| by field: " in s["reason"], s["reason"]
     ckpt = checkpoint.locate(out)
     assert records.read_meta(ckpt)["t"] == 0.0
     with h5py.File(out / "fields.h5") as f:
