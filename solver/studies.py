@@ -64,18 +64,24 @@ def _real(changes: dict) -> dict:
     return {k: v for k, v in changes.items() if not (v[0] is None and v[1] == scenes.stored_default(k))}
 
 
+def _unseen(key: str) -> bool:
+    """A setting a completed member's result does not depend on: a budget of steps it did not
+    reach (solver.max_steps) and when it checkpointed (checkpoint.*)."""
+    return key == "solver.max_steps" or key.startswith("checkpoint.")
+
+
 def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
     """Refuse (SceneError, before anything runs) to keep a member whose run in outdir was made with
     other settings than the member asked for now: run_members keeps a completed member (a failed
     one with keep_failed) unseen, so a changed --set would otherwise mix two ensembles in one
-    table. Keys a stored scene predates count as their defaults."""
+    table. Keys a stored scene predates count as their defaults; the _unseen ones may differ."""
     stale = []
     for name, sc in members:
         s = records.read_summary(Path(outdir) / name) or {}
         if not (s.get("status") == "completed" or keep_failed and s.get("status") == "failed"):
             continue
         fixed, free = scenes.restart_changes(s.get("scene_resolved") or {}, sc.as_dict())
-        diff = _real({**fixed, **free})
+        diff = {k: v for k, v in _real({**fixed, **free}).items() if not _unseen(k)}
         if diff:
             k, (a, b) = next(iter(sorted(diff.items())))
             stale.append(f"{name} ({k}: {a!r} there, {b!r} now" + (f", and {len(diff) - 1} more" if len(diff) > 1 else "") + ")")

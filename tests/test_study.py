@@ -140,7 +140,9 @@ def test_seeds_select_members_of_the_same_ensemble():
 def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
     """A study resumed into its directory keeps its completed members unrun; one that completed
     with other settings (here another t_end) is refused before anything runs, naming the member
-    and the setting, where before it was kept and mixed into the table."""
+    and the setting, where before it was kept and mixed into the table. A budget of steps or a
+    checkpoint interval its run never depended on may differ (session 27: a study re-run with
+    --set solver.max_steps=400 refused the members completed without it)."""
     out = tmp_path / "study"
     base = ["study", "cavity-size", "--D", "2", "--members", "1", "--set", "time.output_times=[0.0002]",
             "--output", str(out), "--quiet"]
@@ -148,6 +150,11 @@ def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
     first = summary(out / "D=2" / "seed=001")
     again = run_cli(*base, "--set", "time.t_end=0.0002")                 # the same settings: kept
     assert summary(out / "D=2" / "seed=001")["wall_time"] == first["wall_time"] and again.returncode == 0
+    again = run_cli(*base, "--set", "time.t_end=0.0002", "--set", "solver.max_steps=400",
+                    "--set", "checkpoint.every_steps=7")                   # unseen by its result: kept
+    assert summary(out / "D=2" / "seed=001")["wall_time"] == first["wall_time"] and again.returncode == 0
+    p = run_cli(*base, "--set", "time.t_end=0.0002", "--set", "solver.rtol=1e-5", check=False)
+    assert p.returncode == 2 and "solver.rtol" in p.stderr, p.stderr          # it changes the result
     p = run_cli(*base, "--set", "time.t_end=0.0003", check=False)
     assert p.returncode == 2 and "D=2/seed=001" in p.stderr and "time.t_end" in p.stderr, p.stderr
     assert summary(out / "D=2" / "seed=001")["t_final"] == first["t_final"]      # nothing ran
