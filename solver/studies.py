@@ -98,15 +98,20 @@ def continuation(source: Path | None, name: str, verify: bool = True) -> Path | 
     made before PETSc starts)."""
     if source is None:
         return None
-    src = Path(source) / name
-    if (records.read_summary(src) or {}).get("status") not in ("completed", "interrupted"):
+    return _checkpoint_if(Path(source) / name, ("completed", "interrupted"), verify)
+
+
+def _checkpoint_if(run_dir: Path, statuses, verify: bool = True) -> Path | None:
+    """The last intact checkpoint of the run in run_dir if its summary's status is one of
+    `statuses`, else None (verify=False: as in continuation)."""
+    if (records.read_summary(run_dir) or {}).get("status") not in statuses:
         return None
     if not verify:
-        steps = sorted((src / "checkpoints").glob("step-*"), reverse=True)
+        steps = sorted((run_dir / "checkpoints").glob("step-*"), reverse=True)
         return next((c for c in steps if records.has_meta(c)), None)
     from engine import checkpoint
     try:
-        return checkpoint.find(src)[0]
+        return checkpoint.find(run_dir)[0]
     except FileNotFoundError:
         return None
 
@@ -120,12 +125,8 @@ def resumable(out: Path, sc) -> Path | None:
     """The member's own last intact checkpoint in out, if its run there ended unfinished
     (RESUMABLE) with the physics and mesh the member asks for now (a restart can change only
     time.*, solver.* and checkpoint.*); None: the member runs from t = 0."""
-    if (records.read_summary(out) or {}).get("status") not in RESUMABLE:
-        return None
-    from engine import checkpoint
-    try:
-        ckpt = checkpoint.find(out)[0]
-    except FileNotFoundError:
+    ckpt = _checkpoint_if(Path(out), RESUMABLE)
+    if ckpt is None:
         return None
     fixed, _ = scenes.restart_changes(records.read_meta(ckpt)["scene"], sc.as_dict())
     return None if _real(fixed) else ckpt
