@@ -2,9 +2,10 @@
 
 The solid's Eulerian displacement u_s(x, t) = x - X(x, t) is an unknown on the fixed mesh;
 F = (I - grad u_s)^-1, J = det F. The solid is incompressible (Eq. Incompressibility), so the
-porosity the deformation leaves is phi = 1 - (1 - phi0) det(I - grad u_s). A virtual motion
-zeta of the solid moves X by -F^-1 zeta, so u_s changes by F^-1 zeta (virtual_du) and the
-solid velocity is v_s = F du_s/dt (the material derivative of X vanishes).
+porosity the deformation leaves is phi = 1 - (1 - phi0) det(I - grad u_s). A change du of u_s
+moves the solid by F du, so the solid velocity is v_s = F du_s/dt (the material derivative of X
+vanishes); the models test their equilibrium with the changes du of the discrete u_s, so that
+du = du_s/dt is a test function and the discrete energy law is exact (tests/test_energy_law.py).
 
 On an n-dimensional mesh (n < 3) the skeleton is in plane strain: F is embedded in 3 x 3
 with unit out-of-plane stretches, which add nothing to the neo-Hookean energy (h(1) = 0).
@@ -47,11 +48,6 @@ def porosity(G, p):
 def solid_velocity(G, du_dt):
     """v_s = F du_s/dt."""
     return deformation(G) * du_dt
-
-
-def virtual_du(G, zeta):
-    """Change of u_s under a virtual solid motion zeta: F^-1 zeta."""
-    return inverse_gradient(G) * zeta
 
 
 def state(phi_l, grad_l, G, d, grad_d, phi_g=0, grad_g=0) -> energy.State:

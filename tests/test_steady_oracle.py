@@ -35,11 +35,16 @@ def test_liquid_solid_against_bvp(tmp_path_factory):
         assert err < 3e-5     # measured 1.2e-5
 
 
-def test_deforming_skeleton_against_bvp_second_order(tmp_path_factory):
-    """u_s in Q3, the fractions and potentials in Q3, mu_l in Q2 (the scenes' mesh.degree = 2):
-    measured 5.1e-6 at 100 cells, 1.3e-6 at 200 (order 2)."""
+def test_deforming_skeleton_against_bvp_high_order(tmp_path_factory):
+    """u_s in Q3, the fractions and potentials in Q3, mu_l in Q2 (the scenes' mesh.degree = 2).
+    Measured (session 28): 2.0e-6 at 50 cells, 5.2e-8 at 100, 8.3e-10 at 200 (order 5-6). Here the
+    damage (d ~ 1e-5 at kappa_c = 1e4, a 2e-5 softer skeleton than the oracle's) and the steady
+    criterion (1e-7) would each leave more than that: kappa_c = 1e8 and steady_tol = 1e-10. The
+    equilibrium tested with the solid's motion and mu_l div zeta (before session 28) gave order 2:
+    2.2e-5, 5.0e-6, 1.2e-6 (the energy law's note, tests/test_energy_law.py)."""
     errs = [_steady_error(tmp_path_factory, "compaction-2d",
-                          ["mesh.domain=[0.0, 1.0]", f"mesh.cells={n}", "mesh.degree=2"]) for n in (100, 200)]
+                          ["mesh.domain=[0.0, 1.0]", f"mesh.cells={n}", "mesh.degree=2", "kappa_c=1e8",
+                           "time.steady_tol=1e-10"]) for n in (100, 200)]
     if errs[0] is not None:
-        assert errs[1] < 3e-6
-        assert errs[0] / errs[1] > 3.0
+        assert errs[0] < 2e-7 and errs[1] < 1e-8
+        assert errs[0] / errs[1] > 16.0           # order > 4

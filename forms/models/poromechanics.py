@@ -13,12 +13,15 @@ The equations are the stationarity conditions of the Rayleighian (Onsager) of th
 over the solid velocity v_s and the relative liquid flux w_l, with the kinematics of forms.eulerian:
   constraint   phi = 1 - (1 - phi0) det(I - grad u_s)                 (Eq. Incompressibility)
   potential    nu_l = df/dphi - div df/dgrad(phi)                     (Eq. Capillary definition)
-  equilibrium  nu_l dphi[zeta] + df/dgrad(u_s) : grad(F^-1 zeta) = mu_l div zeta   for all zeta
-               (Eqs. momentumconservation, Stress decomposition: the Korteweg stress comes out of
-               the nu_l term, the effective stress out of the second)
-  continuity   div(v_s + w_l) = 0, v_s = F du_s/dt, w_l = -phi grad mu_l   (Eqs. Q equation, Darcy-like)
-so that dE/dt = -integral phi |grad mu_l|^2 + boundary work. The solid's mass balance holds
-through the constraint.
+  equilibrium  nu_l dphi[du] + df/dgrad(u_s) : grad du + zeta.grad mu_l = 0 for every change du
+               of u_s, the solid moving by zeta = F du (Eqs. momentumconservation, Stress
+               decomposition: the Korteweg stress comes out of the nu_l term, the effective
+               stress out of the second)
+  continuity   div(v_s + w_l) = 0, v_s = F du_s/dt, w_l = -phi grad mu_l   (Eqs. Q equation, Darcy-like),
+               tested as -(v_s + w_l).grad q
+so that dE/dt = -integral phi |grad mu_l|^2 + boundary work, exactly in the discrete forms too
+(the three-phase model's note, forms.models.three_phase_poromechanics; tests/test_energy_law.py).
+The solid's mass balance holds through the constraint.
 
 Damage d is a field as in 1D (Eq. d elliptic: delta E/delta d = 0, nodal rule) but its Newton
 steps are not projected into [0, 1]: projecting d alone breaks the coupled (u_s, d) Newton
@@ -41,7 +44,9 @@ inflow and fixed on the left, drained and fixed on the right, rollers and sealed
 The mesh is Eulerian: on a free or plate face the solid crosses the fixed boundary (u_s.n != 0),
 exact to first order in the strain only (the small-strain problems, e.g. Mandel's); there the
 continuity equation's boundary term is the solid's own flux v_s.n, so that the liquid's flux
-relative to the solid is what the liquid kind sets.
+relative to the solid is what the liquid kind sets, and the equilibrium's is the pressure's
+mu_l zeta.n (the same bilinear form), so that the traction that vanishes on a free face is the
+total one.
 """
 from __future__ import annotations
 
@@ -52,7 +57,7 @@ from forms import energy, eulerian
 from forms.gradient_flow import darcy_fluxes, exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
 
-grad, inner, div = ufl.grad, ufl.inner, ufl.div
+grad, inner = ufl.grad, ufl.inner
 
 
 def build(u, u_t, v, p, terms, ds, boundary):
@@ -68,14 +73,15 @@ def build(u, u_t, v, p, terms, ds, boundary):
     dxn = lumped(zeta)
 
     g = eulerian.porosity(G, p)
-    dG = grad(eulerian.virtual_du(G, zeta))
+    dG = grad(zeta)                      # zeta: a change of u_s; the solid moves by F zeta
+    zeta_s = eulerian.solid_velocity(G, zeta)
     v_s = eulerian.solid_velocity(G, u_t[0])
     drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
     w_l = drained * darcy_fluxes(0, phi, 0, grad(mu_l), p)[1]
     e_x = ufl.unit_vector(0, ufl.shape(us)[0])
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,), dxn) \
-        + (nu_l * inner(ufl.diff(g, G), dG) + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)) * dxn \
+        + (nu_l * inner(ufl.diff(g, G), dG) + inner(ufl.diff(f, G), dG) + inner(zeta_s, grad(mu_l))) * dxn \
         + inner(v_s + w_l, grad(q)) * dxn + weak_derivative(f, D, Gd, e, dxn)
     n = ufl.FacetNormal(domain)
     for face, b in boundary.items():
@@ -83,9 +89,9 @@ def build(u, u_t, v, p, terms, ds, boundary):
         if b["liquid"] == "inflow":
             residual += drained * p["Q0"] * inlet(domain, p, face) * q * where
         if b["skeleton"] in ("free", "plate") and b["liquid"] != "drained":
-            residual -= inner(v_s, n) * q * where
+            residual -= (inner(v_s, n) * q + mu_l * inner(zeta_s, n)) * where
         if b["skeleton"] == "plate" and b["load"] != 0:
-            residual += plate_load(b, p["t"]) * inner(zeta, n) * where
+            residual += plate_load(b, p["t"]) * inner(zeta_s, n) * where
     x = ufl.SpatialCoordinate(domain)
     J = (1 - p["phi0"]) / (1 - phi)      # = det F by the constraint; continuous, unlike det F itself
     outputs = {"phi": phi, "phi_s": 1 - phi, "d": d, "J": J, "mu_l": mu_l,

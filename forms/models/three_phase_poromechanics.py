@@ -19,12 +19,18 @@ forms.eulerian and the gas carried by the solid (d phi_g/dt = -div(phi_g v_s + w
   fluxes       w_g = -Mr phi_g grad mu_g, w_l = -phi_l grad mu_l,
                mu_g = nu_g - nu_l + mu_l                                  (Eq. Darcy-like)
   gas          d phi_g/dt + div(phi_g v_s + w_g) = 0                       (Eq. Gas evolution)
-  equilibrium  phi_g zeta.grad(nu_g - nu_l) + nu_l dphi[zeta] + df/dgrad(u_s) : grad(F^-1 zeta)
-               + eta_s sym grad v_s : sym grad zeta
-               = mu_l div zeta for all zeta                                 (Eqs. momentumconservation)
-  continuity   div(v_s + w_g + w_l) = 0, v_s = F du/dt                    (Eq. Q equation)
+  equilibrium  phi_g zeta.grad(nu_g - nu_l) + nu_l dphi[du] + df/dgrad(u_s) : grad du
+               + zeta.grad mu_l + eta_s sym grad v_s : sym grad zeta = 0
+               for every change du of u_s, the solid moving by zeta = F du  (Eqs. momentumconservation)
+  continuity   div(v_s + w_g + w_l) = 0, v_s = F du/dt, tested as -(v_s + w_g + w_l).grad q   (Eq. Q equation)
   damage       delta E/delta d = 0                                          (Eq. d elliptic)
 so that dE/dt = -integral (Mr phi_g |grad mu_g|^2 + phi_l |grad mu_l|^2 + eta_s |sym grad v_s|^2).
+The discrete forms keep this law exactly (tests/test_energy_law.py): the equilibrium is tested with
+the changes du of the discrete u_s (so du = du/dt is a test function: the discrete Rayleighian's
+stationarity over the discrete rate) and the pressure enters it as zeta.grad mu_l, the continuity
+equation's own bilinear form. Tested with the solid's motion zeta itself (F du/dt is no discrete
+function) and with mu_l div zeta, the scheme created energy at the under-resolved tips of the 2D
+cavities, where the runs crawled (README, "The energy law of the discrete scheme").
 eta_s, a Kelvin-Voigt viscosity of the skeleton, is not in the paper (eta_s = 0 is its model): its
 skeleton moves instantly, which the damaged box cannot follow (docs/model.md). With phi_g = 0 this
 is the poromechanics model; in 1D its mu_g - mu_l = nu_g - nu_l is the 1D model's (Eqs. PhiGND,
@@ -54,7 +60,7 @@ from forms import energy, eulerian
 from forms.gradient_flow import darcy_fluxes, exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
 
-grad, inner, div = ufl.grad, ufl.inner, ufl.div
+grad, inner = ufl.grad, ufl.inner
 
 
 def mean_gradient(p, n):
@@ -94,16 +100,17 @@ def build(u, u_t, v, p, terms):
     dxn = lumped(zeta)
 
     g = eulerian.porosity(G, p)
-    dG = grad(eulerian.virtual_du(G, zeta))
+    dG = grad(zeta)                      # zeta: a change of u_s; the solid moves by F zeta
+    zeta_s = eulerian.solid_velocity(G, zeta)
     v_s = eulerian.solid_velocity(G, u_t[0])
     phi_l = phi - phi_g
     drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
     w_g, w_l = (drained * w for w in darcy_fluxes(phi_g, phi_l, grad(nu_g - nu_l + mu_l), grad(mu_l), p))
     residual = (phi - g) * r * dxn \
         + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (sg, sl), dxn) \
-        + (phi_g * inner(zeta, grad(nu_g - nu_l)) + nu_l * inner(ufl.diff(g, G), dG)
-           + inner(ufl.diff(f, G), dG) - mu_l * div(zeta)
-           + p["eta_s"] * inner(ufl.sym(grad(v_s)), ufl.sym(grad(zeta)))) * dxn \
+        + (phi_g * inner(zeta_s, grad(nu_g - nu_l)) + nu_l * inner(ufl.diff(g, G), dG)
+           + inner(ufl.diff(f, G), dG) + inner(zeta_s, grad(mu_l))
+           + p["eta_s"] * inner(ufl.sym(grad(v_s)), ufl.sym(grad(zeta_s)))) * dxn \
         + (u_t[1] * q - inner(phi_g * v_s + w_g, grad(q))) * dxn \
         + inner(v_s + w_g + w_l, grad(qq)) * dxn
     if not local:
