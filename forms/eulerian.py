@@ -12,6 +12,8 @@ with unit out-of-plane stretches, which add nothing to the neo-Hookean energy (h
 """
 from __future__ import annotations
 
+import dataclasses
+
 import ufl
 
 from forms import energy
@@ -48,6 +50,41 @@ def porosity(G, p):
 def solid_velocity(G, du_dt):
     """v_s = F du_s/dt."""
     return deformation(G) * du_dt
+
+
+@dataclasses.dataclass(frozen=True)
+class Skeleton:
+    """The skeleton's terms of a model's residual (integrands of the nodal rule), for a change
+    zeta of u_s as the equilibrium's test and q as the continuity equation's."""
+
+    porosity: object        # g = 1 - (1 - phi0) det(I - grad u_s), the constraint's
+    zeta_s: object          # the solid's motion under zeta: F zeta
+    v_s: object             # the solid velocity F du_s/dt
+    equilibrium: object     # nu_l dg[zeta] + df/dgrad(u_s) : grad zeta + zeta_s . grad mu_l
+    continuity: object      # (v_s + w) . grad q: div(v_s + w) = 0 tested with -q, by parts
+
+
+def skeleton(f, G, p, zeta, du_dt, nu_l, mu_l, w, q) -> Skeleton:
+    """The equilibrium and the continuity equation (Eqs. momentumconservation, Q equation) with
+    the discrete energy law exact: the equilibrium is tested with the changes zeta of the
+    discrete u_s (du = du_s/dt is one), and the pressure mu_l enters both through one bilinear
+    form, b(q, v) = integral v . grad q (tests/test_energy_law.py). f: the free energy per
+    current volume as a function of the ufl.variable G = grad u_s (+ the base state's); w: the
+    fluxes relative to the solid."""
+    g = porosity(G, p)
+    zeta_s, v_s = solid_velocity(G, zeta), solid_velocity(G, du_dt)
+    dG = ufl.grad(zeta)
+    return Skeleton(g, zeta_s, v_s,
+                    nu_l * ufl.inner(ufl.diff(g, G), dG) + ufl.inner(ufl.diff(f, G), dG)
+                    + ufl.inner(zeta_s, ufl.grad(mu_l)),
+                    ufl.inner(v_s + w, ufl.grad(q)))
+
+
+def moving_face(sk: Skeleton, mu_l, q, n):
+    """The same pair on a face the solid crosses (free or plate, not drained): the continuity's
+    solid flux v_s . n q and the pressure's mu_l zeta_s . n (so that the traction that vanishes
+    on a free face is the total one)."""
+    return ufl.inner(sk.v_s, n) * q + mu_l * ufl.inner(sk.zeta_s, n)
 
 
 def state(phi_l, grad_l, G, d, grad_d, phi_g=0, grad_g=0) -> energy.State:

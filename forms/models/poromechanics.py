@@ -72,26 +72,22 @@ def build(u, u_t, v, p, terms, ds, boundary):
 
     dxn = lumped(zeta)
 
-    g = eulerian.porosity(G, p)
-    dG = grad(zeta)                      # zeta: a change of u_s; the solid moves by F zeta
-    zeta_s = eulerian.solid_velocity(G, zeta)
-    v_s = eulerian.solid_velocity(G, u_t[0])
     drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
     w_l = drained * darcy_fluxes(0, phi, 0, grad(mu_l), p)[1]
+    sk = eulerian.skeleton(f, G, p, zeta, u_t[0], nu_l, mu_l, w_l, q)
     e_x = ufl.unit_vector(0, ufl.shape(us)[0])
-    residual = (phi - g) * r * dxn \
+    residual = (phi - sk.porosity) * r * dxn \
         + exchange_potentials(f, ((nu_l,), ((Pl, Gl),)), (s,), dxn) \
-        + (nu_l * inner(ufl.diff(g, G), dG) + inner(ufl.diff(f, G), dG) + inner(zeta_s, grad(mu_l))) * dxn \
-        + inner(v_s + w_l, grad(q)) * dxn + weak_derivative(f, D, Gd, e, dxn)
+        + (sk.equilibrium + sk.continuity) * dxn + weak_derivative(f, D, Gd, e, dxn)
     n = ufl.FacetNormal(domain)
     for face, b in boundary.items():
         where = ds(TAGS[face])
         if b["liquid"] == "inflow":
             residual += drained * p["Q0"] * inlet(domain, p, face) * q * where
         if b["skeleton"] in ("free", "plate") and b["liquid"] != "drained":
-            residual -= (inner(v_s, n) * q + mu_l * inner(zeta_s, n)) * where
+            residual -= eulerian.moving_face(sk, mu_l, q, n) * where
         if b["skeleton"] == "plate" and b["load"] != 0:
-            residual += plate_load(b, p["t"]) * inner(zeta_s, n) * where
+            residual += plate_load(b, p["t"]) * inner(sk.zeta_s, n) * where
     x = ufl.SpatialCoordinate(domain)
     J = (1 - p["phi0"]) / (1 - phi)      # = det F by the constraint; continuous, unlike det F itself
     outputs = {"phi": phi, "phi_s": 1 - phi, "d": d, "J": J, "mu_l": mu_l,

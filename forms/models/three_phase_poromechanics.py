@@ -99,20 +99,17 @@ def build(u, u_t, v, p, terms):
     f = energy.psi(st, p, terms) / st.J
     dxn = lumped(zeta)
 
-    g = eulerian.porosity(G, p)
-    dG = grad(zeta)                      # zeta: a change of u_s; the solid moves by F zeta
-    zeta_s = eulerian.solid_velocity(G, zeta)
-    v_s = eulerian.solid_velocity(G, u_t[0])
     phi_l = phi - phi_g
     drained = p.get("drained", 1.0)           # 0: the undrained start (engine)
     w_g, w_l = (drained * w for w in darcy_fluxes(phi_g, phi_l, grad(nu_g - nu_l + mu_l), grad(mu_l), p))
-    residual = (phi - g) * r * dxn \
+    sk = eulerian.skeleton(f, G, p, zeta, u_t[0], nu_l, mu_l, w_g + w_l, qq)
+    zeta_s, v_s = sk.zeta_s, sk.v_s
+    residual = (phi - sk.porosity) * r * dxn \
         + exchange_potentials(f, ((nu_g, nu_l), ((Pg, Gg), (Pl, Gl))), (sg, sl), dxn) \
-        + (phi_g * inner(zeta_s, grad(nu_g - nu_l)) + nu_l * inner(ufl.diff(g, G), dG)
-           + inner(ufl.diff(f, G), dG) + inner(zeta_s, grad(mu_l))
+        + (phi_g * inner(zeta_s, grad(nu_g - nu_l)) + sk.equilibrium
            + p["eta_s"] * inner(ufl.sym(grad(v_s)), ufl.sym(grad(zeta_s)))) * dxn \
         + (u_t[1] * q - inner(phi_g * v_s + w_g, grad(q))) * dxn \
-        + inner(v_s + w_g + w_l, grad(qq)) * dxn
+        + sk.continuity * dxn
     if not local:
         residual += weak_derivative(f, D, Gd, e, dxn)
     x = ufl.SpatialCoordinate(ufl.domain.extract_unique_domain(phi))
