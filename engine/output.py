@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import ctypes
 import errno
-import hashlib
 import math
 import platform
 import re
@@ -18,7 +17,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from engine import collective
+from engine import collective, records
 
 
 def versions() -> dict:
@@ -35,39 +34,10 @@ def versions() -> dict:
         out.setdefault("dolfinx_mpc", "0.9.x")
     except ImportError:
         pass
-    out.update(source_identity())
+    out.update(records.source_identity())
     return out
 
 
-#: the packages whose code makes a run's numbers (a change in any of them may change the result)
-SOURCE_PACKAGES = ("forms", "engine", "solver", "analysis")
-
-
-def source_identity(root: Path | None = None) -> dict:
-    """Which code ran: the commit checked out at the project's root (read from .git, no git
-    binary needed; "unknown" outside a clone) and a SHA-256 of the Python sources of
-    SOURCE_PACKAGES (16 hex digits), which also tells an edited tree from its commit."""
-    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
-    digest = hashlib.sha256()
-    for path in sorted(p for pkg in SOURCE_PACKAGES for p in (root / pkg).rglob("*.py")):
-        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
-    return {"porous-pf": _commit(root / ".git"), "source_sha256": digest.hexdigest()[:16]}
-
-
-def _commit(git: Path) -> str:
-    try:
-        head = (git / "HEAD").read_text().strip()
-        if not head.startswith("ref: "):
-            return head
-        ref = head[5:]
-        if (git / ref).is_file():
-            return (git / ref).read_text().strip()
-        for line in (git / "packed-refs").read_text().splitlines():
-            if line.endswith(" " + ref):
-                return line.split()[0]
-    except OSError:
-        pass
-    return "unknown"
 
 
 #: free space below which a failed HDF5 write is put down to a full disk

@@ -9,6 +9,7 @@ scene, the free-energy and metric rows, the bound minima)."""
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import math
 import os
@@ -117,3 +118,34 @@ def read_meta(ckpt_dir: Path) -> dict:
 
 def has_meta(ckpt_dir: Path) -> bool:
     return (Path(ckpt_dir) / META).is_file()
+
+
+#: the packages whose code makes a run's numbers (a change in any of them may change the result)
+SOURCE_PACKAGES = ("forms", "engine", "solver", "analysis")
+
+
+def source_identity(root: Path | None = None) -> dict:
+    """Which code ran: the commit checked out at the project's root (read from .git, no git
+    binary needed; "unknown" outside a clone) and a SHA-256 of the Python sources of
+    SOURCE_PACKAGES (16 hex digits), which also tells an edited tree from its commit."""
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    digest = hashlib.sha256()
+    for path in sorted(p for pkg in SOURCE_PACKAGES for p in (root / pkg).rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return {"porous-pf": _commit(root / ".git"), "source_sha256": digest.hexdigest()[:16]}
+
+
+def _commit(git: Path) -> str:
+    try:
+        head = (git / "HEAD").read_text().strip()
+        if not head.startswith("ref: "):
+            return head
+        ref = head[5:]
+        if (git / ref).is_file():
+            return (git / ref).read_text().strip()
+        for line in (git / "packed-refs").read_text().splitlines():
+            if line.endswith(" " + ref):
+                return line.split()[0]
+    except OSError:
+        pass
+    return "unknown"

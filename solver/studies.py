@@ -13,6 +13,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import time
 import tomllib
 import uuid
@@ -74,17 +75,26 @@ def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
     """Refuse (SceneError, before anything runs) to keep a member whose run in outdir was made with
     other settings than the member asked for now: run_members keeps a completed member (a failed
     one with keep_failed) unseen, so a changed --set would otherwise mix two ensembles in one
-    table. Keys a stored scene predates count as their defaults; the _unseen ones may differ."""
-    stale = []
+    table. Keys a stored scene predates count as their defaults; the _unseen ones may differ.
+    A kept member that other code computed (another source_sha256, or none) is named in a warning."""
+    stale, other_code = [], []
+    here = records.source_identity()["source_sha256"]
     for name, sc in members:
         s = records.read_summary(Path(outdir) / name) or {}
         if not (s.get("status") == "completed" or keep_failed and s.get("status") == "failed"):
             continue
+        if (s.get("versions") or {}).get("source_sha256") != here:
+            other_code.append(name)
         fixed, free = scenes.restart_changes(s.get("scene_resolved") or {}, sc.as_dict())
         diff = {k: v for k, v in _real({**fixed, **free}).items() if not _unseen(k)}
         if diff:
             k, (a, b) = next(iter(sorted(diff.items())))
             stale.append(f"{name} ({k}: {a!r} there, {b!r} now" + (f", and {len(diff) - 1} more" if len(diff) > 1 else "") + ")")
+    if other_code and MPI.COMM_WORLD.rank == 0:
+        # a warning, not a refusal: an edited docstring changes the hash too
+        print(f"warning: {outdir}: {len(other_code)} kept member(s) were computed by other code than this "
+              f"tree's (source_sha256 {here}, or none recorded): {', '.join(other_code[:5])}"
+              f"{' ...' if len(other_code) > 5 else ''}; their results stand as they are", file=sys.stderr)
     if stale:
         raise scenes.SceneError(f"{outdir}: {len(stale)} member(s) completed with other settings, which would "
                                 f"be kept unrun: {'; '.join(stale[:3])}{' ...' if len(stale) > 3 else ''}; "

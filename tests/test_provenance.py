@@ -1,9 +1,11 @@
 """Which code made a run's numbers: summary.json's versions name the commit and a hash of the
-sources (engine.output.source_identity), read from a tree laid out by hand."""
+sources (engine.records.source_identity), read from a tree laid out by hand; a study re-run
+warns of the kept members that other code computed (solver.studies.check_kept)."""
 import pytest
 from mpi4py import MPI
 
-from engine.output import source_identity, versions
+from engine.output import versions
+from engine.records import source_identity
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: files only")
 

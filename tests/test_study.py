@@ -150,6 +150,15 @@ def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
     first = summary(out / "D=2" / "seed=001")
     again = run_cli(*base, "--set", "time.t_end=0.0002")                 # the same settings: kept
     assert summary(out / "D=2" / "seed=001")["wall_time"] == first["wall_time"] and again.returncode == 0
+    assert "other code" not in again.stderr, again.stderr
+    # kept, but named, when other code computed it (session 28: the forms changed under a study)
+    path = out / "D=2" / "seed=001" / "summary.json"
+    stored = json.loads(path.read_text())
+    stored["versions"]["source_sha256"] = "0" * 16
+    path.write_text(json.dumps(stored))
+    again = run_cli(*base, "--set", "time.t_end=0.0002")
+    assert again.returncode == 0 and "other code" in again.stderr and "D=2/seed=001" in again.stderr, again.stderr
+    assert summary(out / "D=2" / "seed=001")["wall_time"] == first["wall_time"]
     again = run_cli(*base, "--set", "time.t_end=0.0002", "--set", "solver.max_steps=400",
                     "--set", "checkpoint.every_steps=7")                   # unseen by its result: kept
     assert summary(out / "D=2" / "seed=001")["wall_time"] == first["wall_time"] and again.returncode == 0
