@@ -259,6 +259,7 @@ class Summary:
             "loop_time": now - self.loop0 if self.loop0 else 0.0,
             "conserved": {"start": start, "end": totals, "relative_drift": drift},
             "free_energy": ex.get("free_energy", []), "metrics": ex.get("metrics", []),
+            "energy_rises": records.energy_rises(ex.get("free_energy", [])),
             "fields_files": ex.get("fields_files", []), "segments": ex.get("segments", []),
             "last_checkpoint": ex.get("last_checkpoint"),
             "bounds_min": ex.get("bounds_min", {}),   # minimum over the nodes and the accepted steps

@@ -120,6 +120,22 @@ def has_meta(ckpt_dir: Path) -> bool:
     return (Path(ckpt_dir) / META).is_file()
 
 
+def energy_rises(rows, rel: float = 1e-10) -> dict:
+    """Where the free energy rose from one accepted step to the next by more than rel |E| (the
+    gradient flows dissipate: dE/dt <= 0, exactly in the discrete forms of the skeleton models,
+    tests/test_energy_law.py; BDF's own error may leave rises of its size): the number of such
+    steps, the largest rise relative to |E| and its time, and the sum of the rises. rows: [t, E]."""
+    steps, largest, at, total = 0, 0.0, None, 0.0
+    for (_, e0), (t1, e1) in zip(rows, rows[1:]):
+        rise = e1 - e0
+        if rise > rel * max(abs(e0), abs(e1)):
+            steps += 1
+            total += rise
+            if rise / max(abs(e0), 1e-300) > largest:
+                largest, at = rise / max(abs(e0), 1e-300), t1
+    return {"steps": steps, "largest_relative": largest, "at": at, "total": total}
+
+
 #: the packages whose code makes a run's numbers (a change in any of them may change the result)
 SOURCE_PACKAGES = ("forms", "engine", "solver", "analysis")
 

@@ -150,3 +150,17 @@ def test_the_liquid_solid_forms_dissipate_the_free_energy_exactly(top):
         return f[1] * ufl.inner(ufl.grad(f[3]), ufl.grad(f[3]))
 
     _check(*_law(sc, ufl.zero((2, 2)), state, rates, probe, dissipation))
+
+
+def test_a_run_counts_the_steps_where_the_energy_rose():
+    """summary.json's energy_rises (engine.records.energy_rises) on a curve made by hand: two
+    rises above 1e-10 |E| (one of 2e-6 |E| at t = 3, the largest), one at rounding (5e-12 |E|)
+    not counted, a fall between."""
+    from engine.records import energy_rises
+    rows = [[0.0, -1.0], [1.0, -1.0 + 1e-6], [2.0, -1.0 + 1e-6 + 5e-12], [3.0, -1.0 + 3e-6], [4.0, -2.0]]
+    r = energy_rises(rows)
+    assert r["steps"] == 2 and r["at"] == 3.0
+    assert r["largest_relative"] == pytest.approx((2e-6 - 5e-12) / (1 - 1e-6 - 5e-12), rel=1e-6)
+    assert r["total"] == pytest.approx(3e-6 - 5e-12, rel=1e-6)
+    assert energy_rises([[0.0, 1.0], [1.0, 0.5]]) == {"steps": 0, "largest_relative": 0.0, "at": None, "total": 0.0}
+    assert energy_rises([])["steps"] == 0
