@@ -40,8 +40,8 @@ def _by_time(summary):
 def test_interval_equals_the_1d_cavity_model(interval_runs):
     """400 Q3 cells against the scene's 1000 P1 cells at cavity-2d's Theta, through the
     cavities' opening (t = 1e-3: packing 0.674) to t = 4e-3. Measured (Theta = 1e-3): 6 = 6
-    cavities at each time; packing 0.67411 / 0.67405, 0.69117 / 0.69129, 0.69156 / 0.69175; mean
-    widths 0.0285 / 0.0279, 0.0308 / 0.0304 twice (at Theta = 1e-4: within 2e-4 and 3 %; the
+    cavities at each time; packing 0.67412 / 0.67366, 0.69117 / 0.69112, 0.69156 / 0.69151; mean
+    widths 0.0285 / 0.0283, 0.0308 / 0.0304, 0.0310 / 0.0304 (session 28; at Theta = 1e-4: within 2e-4 and 3 %; the
     Eulerian widths are counted on 401 output vertices: +-0.0025). The gas and the solid
     conserved (1e-10), the free energy falls."""
     if MPI.COMM_WORLD.rank != 0:
@@ -59,11 +59,14 @@ def test_interval_equals_the_1d_cavity_model(interval_runs):
         assert abs(width / a["cavity_width_mean"] - 1) < 0.06
     for k in ("gas", "solid"):
         assert abs(s2["conserved"]["relative_drift"][k]) < 1e-10
-    # the free energy falls: overall, and at every step to 1e-4 |E| (measured: 7 of 276 steps rise,
-    # by up to 2.4e-5 |E|: the semi-discrete identity is not exact in this form, docs/model.md)
+    # the free energy falls: overall, and at every step (by more than 1e-10 |E|: engine.records.
+    # energy_rises). Measured: none of 227 steps rises. With the forms before session 28 (the
+    # semi-discrete law not exact: tests/test_energy_law.py) 7 of 276 rose, by up to 2.4e-5 |E|
     E = np.array([e for _, e in s2["free_energy"]])
+    print("energy rises:", s2["energy_rises"], "of", len(E) - 1, "steps")
     assert E[-1] < E[0] - 0.1
-    assert np.all(np.diff(E) <= 1e-4 * np.abs(E).max())
+    assert s2["energy_rises"]["steps"] == 0, s2["energy_rises"]
+    assert np.all(np.diff(E) <= 1e-10 * np.abs(E).max())
 
 
 # --- the quasi-1D strip: a 2D mesh, the state uniform across it, through the cavities' opening ----
