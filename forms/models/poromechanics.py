@@ -20,7 +20,7 @@ over the solid velocity v_s and the relative liquid flux w_l, with the kinematic
   continuity   div(v_s + w_l) = 0, v_s = F du_s/dt, w_l = -phi grad mu_l   (Eqs. Q equation, Darcy-like),
                tested as -(v_s + w_l).grad q
 so that dE/dt = -integral phi |grad mu_l|^2 + boundary work, exactly in the discrete forms too
-(the three-phase model's note, forms.models.three_phase_poromechanics; tests/test_energy_law.py).
+(forms.eulerian.skeleton, forms.models.three_phase_poromechanics; tests/test_energy_law.py).
 The solid's mass balance holds through the constraint.
 
 Damage d is a field as in 1D (Eq. d elliptic: delta E/delta d = 0, nodal rule) but its Newton

@@ -25,8 +25,8 @@ forms.eulerian and the gas carried by the solid (d phi_g/dt = -div(phi_g v_s + w
   continuity   div(v_s + w_g + w_l) = 0, v_s = F du/dt, tested as -(v_s + w_g + w_l).grad q   (Eq. Q equation)
   damage       delta E/delta d = 0                                          (Eq. d elliptic)
 so that dE/dt = -integral (Mr phi_g |grad mu_g|^2 + phi_l |grad mu_l|^2 + eta_s |sym grad v_s|^2).
-The discrete forms keep this law exactly (tests/test_energy_law.py): the equilibrium is tested with
-the changes du of the discrete u_s (so du = du/dt is a test function: the discrete Rayleighian's
+The discrete forms keep this law exactly (forms.eulerian.skeleton; tests/test_energy_law.py): the
+equilibrium is tested with the changes du of the discrete u_s (so du = du_s/dt is a test function: the discrete Rayleighian's
 stationarity over the discrete rate) and the pressure enters it as zeta.grad mu_l, the continuity
 equation's own bilinear form. Tested with the solid's motion zeta itself (F du/dt is no discrete
 function) and with mu_l div zeta, the scheme created energy at the under-resolved tips of the 2D
