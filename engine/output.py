@@ -38,8 +38,6 @@ def versions() -> dict:
     return out
 
 
-
-
 #: free space below which a failed HDF5 write is put down to a full disk
 FULL_BYTES = 1 << 20
 
