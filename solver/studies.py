@@ -103,12 +103,13 @@ def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
 
 def continuation(source: Path | None, name: str, verify: bool = True) -> Path | None:
     """The checkpoint a member continues from: the last intact one of source/name if that member
-    completed or was interrupted there (a failed or missing one starts from t = 0). verify=False:
+    completed there or ended unfinished (RESUMABLE: interrupted, stopped at its step budget, or
+    killed); a failed or missing one starts from t = 0. verify=False:
     the newest one with a meta.json, unverified and without importing dolfinx (for the checks
     made before PETSc starts)."""
     if source is None:
         return None
-    return _checkpoint_if(Path(source) / name, ("completed", "interrupted"), verify)
+    return _checkpoint_if(Path(source) / name, ("completed",) + RESUMABLE, verify)
 
 
 def _checkpoint_if(run_dir: Path, statuses, verify: bool = True) -> Path | None:

@@ -283,6 +283,24 @@ def test_a_rerun_continues_an_unfinished_member_from_its_own_checkpoint(tmp_path
     assert s["status"] == "stopped" and s["steps"] == 8 and [g["t"] for g in s["segments"]] == [0.0], p.stderr
 
 
+def test_a_member_stopped_by_its_budget_is_continued_by_another_study(tmp_path):
+    """--continue-from takes on a member that stopped at solver.max_steps (as it takes on an
+    interrupted or completed one): the second study's member is a restart from the first's last
+    checkpoint, not a run from t = 0 (session 29: D = 2 seed 1, stopped at step 400 and t = 0.86,
+    started again from t = 0)."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    base = ["study", "cavity-size", "--D", "2", "--members", "1", "--quiet", "--set", "time.t_end=0.002",
+            "--set", "time.output_times=[0.001, 0.002]"]
+    p = run_cli(*base, "--set", "solver.max_steps=15", "--output", str(first), check=False)
+    assert p.returncode == 1, p.stderr      # an unfinished member: the study's exit status says so
+    s0 = summary(first / "D=2" / "seed=001")
+    assert s0["status"] == "stopped" and s0["steps"] == 15 and s0["t_final"] < 0.002
+    run_cli(*base, "--continue-from", str(first), "--output", str(second))
+    s1 = summary(second / "D=2" / "seed=001")
+    assert s1["status"] == "completed"
+    assert [(g["t"], g["step"]) for g in s1["segments"]] == [(0.0, 0), (pytest.approx(s0["t_final"]), 15)]
+
+
 def test_a_study_continues_the_members_of_another(tmp_path):
     """--continue-from: a study at formation taken further. Seed 1 of the 1D cavity scene ran to
     1e-3 in the first study; the second continues it from that checkpoint to 2e-3 (a second
