@@ -69,16 +69,22 @@ def run_widths(x: np.ndarray, mask: np.ndarray, length: float, periodic: bool) -
 
 # --- any dimension: connected regions ---------------------------------------------
 
-def _identify_periodic(snap: Snapshot) -> np.ndarray:
+def _into_period(v: np.ndarray, lo: float, hi: float, scale: float) -> np.ndarray:
+    """Coordinates along a periodic axis mapped into [lo, hi): the nodes at hi (and within round-off
+    of it, on either side) are those at lo. The mod comes first: a node at lo - 2e-19 (round-off
+    of a mesh read back from a checkpoint) has mod = hi - lo exactly."""
+    v = lo + np.mod(v - lo, hi - lo)
+    return np.where(np.isclose(v, hi, atol=1e-9 * scale), lo, v)
+
+
+def identify_periodic(snap: Snapshot) -> np.ndarray:
     """Representative node of each node: nodes at the same position modulo the periodic
     lengths are one node."""
     key = snap.x.copy()
     scale = max(hi - lo for lo, hi in snap.domain)
     for a, ((lo, hi), per) in enumerate(zip(snap.domain, snap.periodic)):
         if per:
-            L = hi - lo
-            key[:, a] = np.where(np.isclose(key[:, a], hi, atol=1e-9 * scale), lo, key[:, a])
-            key[:, a] = lo + np.mod(key[:, a] - lo, L)
+            key[:, a] = _into_period(key[:, a], lo, hi, scale)
     rounded = np.round(key / (1e-7 * scale)).astype(np.int64)
     _, rep = np.unique(rounded, axis=0, return_inverse=True)
     return rep.ravel()
@@ -101,7 +107,7 @@ def regions(snap: Snapshot, mask: np.ndarray) -> list[np.ndarray]:
         x, _ = snap.profile(next(iter(snap.values)))
         return [np.arange(s, e) % x.size if e > s else np.r_[np.arange(s, x.size), np.arange(0, e)]
                 for s, e in runs(mask, snap.periodic[0])]
-    rep = _identify_periodic(snap)
+    rep = identify_periodic(snap)
     n = int(rep.max()) + 1
     m = np.zeros(n, dtype=bool)
     m[rep[mask]] = True
@@ -126,8 +132,7 @@ def grid_spacing(snap: Snapshot) -> np.ndarray:
     for a, ((lo, hi), per) in enumerate(zip(snap.domain, snap.periodic)):
         v = snap.x[:, a]
         if per:
-            v = np.where(np.isclose(v, hi, atol=1e-9 * scale), lo, v)
-            v = lo + np.mod(v - lo, hi - lo)
+            v = _into_period(v, lo, hi, scale)
         n = np.unique(np.round(v / (1e-7 * scale))).size
         h.append((hi - lo) / (n if per else max(n - 1, 1)))
     return np.array(h)
@@ -189,7 +194,7 @@ def region_shapes(snap: Snapshot, regs) -> list[dict]:
     if snap.dim < 2:
         raise ValueError("region_shapes needs a 2D/3D snapshot (cells)")
     dim = snap.dim
-    rep = _identify_periodic(snap)
+    rep = identify_periodic(snap)
     n_rep = int(rep.max()) + 1
     first = np.empty(n_rep, dtype=np.int64)
     first[rep] = np.arange(rep.size)                # one node per representative

@@ -12,7 +12,7 @@ import types
 import numpy as np
 import pytest
 
-from analysis.snapshot import Snapshot, nearest_neighbour_distances, region_shapes, regions
+from analysis.snapshot import Snapshot, grid_spacing, nearest_neighbour_distances, region_shapes, regions
 
 
 def grid(cells, lengths):
@@ -185,6 +185,36 @@ def test_stripe_spans_and_nearly_spanning_bar_does_not():
     (s,) = shapes(bar)
     assert not s["spanning"]
     assert periodic_distance(s["centroid"], (0.0, 0.5)) < H
+
+
+def test_round_off_at_lo_is_still_lo():
+    """Node coordinates at lo carrying round-off of either sign, as tabulate_dof_coordinates gives
+    them on a mesh read back from a checkpoint (+-2.2e-19 on cavity-2d, session 29): the nodes at
+    -eps are still the images of those at hi. Measured before the fix: mod(-eps, L) = L, so they
+    became a 33rd row apart from lo, the stripe stopped winding (spanning 0, aspect 6.6), the grid
+    spacing was L/33, and a disc across the boundary split in two."""
+    rng = np.random.default_rng(3)
+
+    def rough(snap):
+        x = snap.x.copy()
+        at_lo = np.isclose(x, 0.0, rtol=0.0, atol=1e-12)
+        x[at_lo] = rng.choice([-2.2e-19, 2.2e-19, 0.0], size=int(at_lo.sum()))
+        return Snapshot(x=x, values=snap.values, cells=snap.cells, domain=snap.domain, periodic=snap.periodic)
+
+    stripe = rough(snapshot(lambda x: np.abs(x[:, 0] - 0.5) < 0.1))
+    (s,) = shapes(stripe)
+    assert s["spanning"] and s["wraps"] == [False, True]
+    assert s["size"] == pytest.approx(0.2, rel=0.1)
+    assert grid_spacing(stripe) == pytest.approx([1 / 64, 1 / 64], rel=1e-12)
+    corner = rough(snapshot(ellipse((0.0, 0.0), (0.2, 0.2))))
+    (s,) = shapes(corner)                            # one disc, not two or four pieces
+    assert not s["spanning"] and s["aspect"] == pytest.approx(1.0, rel=0.03)
+    assert s["size"] == pytest.approx(np.pi * 0.04, rel=0.03)
+    from forms.models.three_phase_poromechanics import metrics   # the model's metrics alike
+    exact = snapshot(lambda x: np.abs(x[:, 0] - 0.5) < 0.1)
+    m, m0 = (metrics(sn, types.SimpleNamespace(metrics={"threshold": 0.05})) for sn in (stripe, exact))
+    assert m["cavities"] == 1 and m["cavity_spanning"] == 1
+    assert m["cavity_area_mean"] == m0["cavity_area_mean"] == pytest.approx(13 * 64 / 64 ** 2)   # 13 columns
 
 
 def test_3d_rotated_ellipsoid():

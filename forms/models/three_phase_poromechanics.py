@@ -55,7 +55,7 @@ import dataclasses
 import numpy as np
 import ufl
 
-from analysis.snapshot import extrema, nearest_neighbour_distances, region_shapes, regions
+from analysis.snapshot import extrema, identify_periodic, nearest_neighbour_distances, region_shapes, regions
 from forms import energy, eulerian
 from forms.gradient_flow import darcy_fluxes, exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
@@ -144,13 +144,9 @@ def metrics(snap, scene):
     cav = phi_s < scene.metrics["threshold"]
     regs = regions(snap, cav)
     lengths = [hi - lo for lo, hi in snap.domain]
-    reps = np.unique(np.round(np.mod(snap.x - [lo for lo, _ in snap.domain], lengths) / (1e-7 * max(lengths)))
-                     .astype(np.int64), axis=0).shape[0]
-    node_area = float(np.prod(lengths)) / reps
-    areas = []
-    for nodes in regs:
-        key = np.round(np.mod(snap.x[nodes] - [lo for lo, _ in snap.domain], lengths) / (1e-7 * max(lengths)))
-        areas.append(np.unique(key.astype(np.int64), axis=0).shape[0] * node_area)
+    rep = identify_periodic(snap)                 # periodic images are one node
+    node_area = float(np.prod(lengths)) / (int(rep.max()) + 1)
+    areas = [np.unique(rep[nodes]).size * node_area for nodes in regs]
     dim = snap.dim
     radius = [(a / np.pi) ** 0.5 if dim == 2 else (3 * a / (4 * np.pi)) ** (1 / 3) for a in areas]
     packing = phi_s[~cav]
