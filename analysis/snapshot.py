@@ -71,8 +71,9 @@ def run_widths(x: np.ndarray, mask: np.ndarray, length: float, periodic: bool) -
 
 def _into_period(v: np.ndarray, lo: float, hi: float, scale: float) -> np.ndarray:
     """Coordinates along a periodic axis mapped into [lo, hi): the nodes at hi (and within round-off
-    of it, on either side) are those at lo. The mod comes first: a node at lo - 2e-19 (round-off
-    of a mesh read back from a checkpoint) has mod = hi - lo exactly."""
+    of it, on either side) are those at lo. The mod comes first: a node at lo - 2e-19 (the
+    round-off of tabulate_dof_coordinates, more of them on a mesh read back from a checkpoint)
+    has mod = hi - lo exactly."""
     v = lo + np.mod(v - lo, hi - lo)
     return np.where(np.isclose(v, hi, atol=1e-9 * scale), lo, v)
 
