@@ -74,12 +74,16 @@ STRIP_L = 0.256                        # two of the 1D scene's cavities; 250 Q3 
 STRIP = SMOOTH[:1] + ["initial.modes=13", "time.t_end=0.002", "time.output_times=[0.0005, 0.001, 0.002]"]
 
 
+# the base state compressed uniaxially along x: the 1D state itself; the 1D model has no skeleton viscosity
+ON_STRIP = STRIP + [f"mesh.domain=[[0.0, {STRIP_L}], [0.0, 0.004]]", "mesh.cells=[64, 1]", "initial.axes=[0]",
+                    "lambda_lat=1", "eta_s=0"]
+UNIAXIAL_STRIP = STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256", f"Lambda_d={PAPER_LAMBDA_D}"]
+
+
 @pytest.fixture(scope="module")
 def strip_runs(tmp_path_factory):
     p = scene.load("cavity-2d").parameters
-    # the base state compressed uniaxially along x: the 1D state itself
-    on_strip = STRIP + [f"mesh.domain=[[0.0, {STRIP_L}], [0.0, 0.004]]", "mesh.cells=[64, 1]", "initial.axes=[0]",
-                        "lambda_lat=1", "eta_s=0"]        # the 1D model has no skeleton viscosity
+    on_strip = ON_STRIP
     return run_scenes(tmp_path_factory, "tppstrip", {
         "uniaxial": scene.load("cavity", STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256",
                                                   f"Theta={p['Theta']}", f"Lambda_d={PAPER_LAMBDA_D}"]),
@@ -97,8 +101,8 @@ def test_strip_equals_the_1d_cavity_scene(strip_runs, run):
     t = 0.002. Measured (field / local / 1D): 2 / 2 / 2 cavities at 5e-4, 1e-3, 2e-3; packing at
     1e-3 0.69125 / 0.69122 / 0.69123, at 2e-3 0.69191 / 0.69208 / 0.69231; widths 0.0155, 0.0272
     / 0.015, 0.027 (the 1D widths at 256, 512, 1024 cells equal to their node spacing 1e-3:
-    tolerance 1.5e-3 each). With the 1D model's Theta = 1e-4 this strip fails at t = 8.4e-4
-    (the layers that span it are slip planes held by Theta alone, docs/model.md)."""
+    tolerance 1.5e-3 each). At the 1D model's Theta = 1e-4 it failed at t = 8.4e-4 with the forms
+    before session 28; it runs now (the next test)."""
     if MPI.COMM_WORLD.rank != 0:
         return
     s1, s2 = (records.read_summary(f"{strip_runs}/{k}") for k in ("uniaxial", run))
@@ -115,6 +119,30 @@ def test_strip_equals_the_1d_cavity_scene(strip_runs, run):
             assert np.allclose(widths, sorted(a["cavity_widths"]), atol=1.5e-3)
     for k in ("gas", "solid"):
         assert abs(s2["conserved"]["relative_drift"][k]) < 1e-10
+
+
+@serial_only
+def test_strip_at_the_papers_theta_equals_the_1d_cavity_scene(tmp_path_factory):
+    """The same strip at the 1D scene's (the paper's) Theta = 1e-4, against the 1D model at that
+    Theta. With the forms before session 28 it failed at t = 8.4e-4 (the layers that span the
+    strip are slip planes held by Theta alone). Measured (session 29, strip / 1D): 2 / 2 cavities
+    at 5e-4, 1e-3, 2e-3; packing 0.69262 / 0.69263 at 1e-3, 0.6936 / 0.69388 at 2e-3; widths
+    0.016, 0.028 / 0.016, 0.027."""
+    base = run_scenes(tmp_path_factory, "tppstrip4", {
+        "uniaxial": scene.load("cavity", UNIAXIAL_STRIP + ["Theta=1e-4"]),
+        "eulerian": scene.load("cavity-2d", ON_STRIP + [f"Lambda_d={PAPER_LAMBDA_D}", "Theta=1e-4"])})
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    s1, s2 = (records.read_summary(f"{base}/{k}") for k in ("uniaxial", "eulerian"))
+    assert s1["status"] == s2["status"] == "completed", (s1["reason"], s2["reason"])
+    m1, m2 = _by_time(s1), _by_time(s2)
+    for t in (0.0005, 0.001, 0.002):
+        a, b = m1[t], m2[t]
+        widths = sorted(area / 0.004 for area in b["cavity_areas"])
+        assert b["cavities"] == a["cavities"] == 2
+        if t >= 0.001:
+            assert abs(b["packing_phi_s"] - a["packing_phi_s"]) < 1e-3
+            assert np.allclose(widths, sorted(a["cavity_widths"]), atol=1.5e-3)
 
 
 def mode_growth(sets, n, axis=0, name="cavity-2d"):
