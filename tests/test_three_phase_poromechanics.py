@@ -83,12 +83,10 @@ UNIAXIAL_STRIP = STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256", f"L
 @pytest.fixture(scope="module")
 def strip_runs(tmp_path_factory):
     p = scene.load("cavity-2d").parameters
-    on_strip = ON_STRIP
     return run_scenes(tmp_path_factory, "tppstrip", {
-        "uniaxial": scene.load("cavity", STRIP + [f"mesh.domain=[0.0, {STRIP_L}]", "mesh.cells=256",
-                                                  f"Theta={p['Theta']}", f"Lambda_d={PAPER_LAMBDA_D}"]),
-        "eulerian": scene.load("cavity-2d", on_strip + [f"Lambda_d={PAPER_LAMBDA_D}"]),
-        "local": scene.load("cavity-2d-local", on_strip)})
+        "uniaxial": scene.load("cavity", UNIAXIAL_STRIP + [f"Theta={p['Theta']}"]),
+        "eulerian": scene.load("cavity-2d", ON_STRIP + [f"Lambda_d={PAPER_LAMBDA_D}"]),
+        "local": scene.load("cavity-2d-local", ON_STRIP)})
 
 
 @serial_only
@@ -103,9 +101,14 @@ def test_strip_equals_the_1d_cavity_scene(strip_runs, run):
     / 0.015, 0.027 (the 1D widths at 256, 512, 1024 cells equal to their node spacing 1e-3:
     tolerance 1.5e-3 each). At the 1D model's Theta = 1e-4 it failed at t = 8.4e-4 with the forms
     before session 28; it runs now (the next test)."""
-    if MPI.COMM_WORLD.rank != 0:
-        return
-    s1, s2 = (records.read_summary(f"{strip_runs}/{k}") for k in ("uniaxial", run))
+    if MPI.COMM_WORLD.rank == 0:
+        _assert_strip_is_the_1d_model(strip_runs, run)
+
+
+def _assert_strip_is_the_1d_model(base, run):
+    """The strip's run against the 1D model's (base/uniaxial): 2 = 2 cavities at each output, and
+    once formed the packing within 1e-3 and each width within 1.5e-3; the gas and solid conserved."""
+    s1, s2 = (records.read_summary(f"{base}/{k}") for k in ("uniaxial", run))
     assert s1["status"] == s2["status"] == "completed", (s1["reason"], s2["reason"])
     m1, m2 = _by_time(s1), _by_time(s2)
     for t in (0.0005, 0.001, 0.002):
@@ -131,18 +134,8 @@ def test_strip_at_the_papers_theta_equals_the_1d_cavity_scene(tmp_path_factory):
     base = run_scenes(tmp_path_factory, "tppstrip4", {
         "uniaxial": scene.load("cavity", UNIAXIAL_STRIP + ["Theta=1e-4"]),
         "eulerian": scene.load("cavity-2d", ON_STRIP + [f"Lambda_d={PAPER_LAMBDA_D}", "Theta=1e-4"])})
-    if MPI.COMM_WORLD.rank != 0:
-        return
-    s1, s2 = (records.read_summary(f"{base}/{k}") for k in ("uniaxial", "eulerian"))
-    assert s1["status"] == s2["status"] == "completed", (s1["reason"], s2["reason"])
-    m1, m2 = _by_time(s1), _by_time(s2)
-    for t in (0.0005, 0.001, 0.002):
-        a, b = m1[t], m2[t]
-        widths = sorted(area / 0.004 for area in b["cavity_areas"])
-        assert b["cavities"] == a["cavities"] == 2
-        if t >= 0.001:
-            assert abs(b["packing_phi_s"] - a["packing_phi_s"]) < 1e-3
-            assert np.allclose(widths, sorted(a["cavity_widths"]), atol=1.5e-3)
+    if MPI.COMM_WORLD.rank == 0:
+        _assert_strip_is_the_1d_model(base, "eulerian")
 
 
 def mode_growth(sets, n, axis=0, name="cavity-2d"):
