@@ -189,10 +189,10 @@ def test_stripe_spans_and_nearly_spanning_bar_does_not():
 
 def test_round_off_at_lo_is_still_lo():
     """Node coordinates at lo carrying round-off of either sign, as tabulate_dof_coordinates gives
-    them on a mesh read back from a checkpoint (+-2.2e-19 on cavity-2d, session 29): the nodes at
-    -eps are still the images of those at hi. Measured before the fix: mod(-eps, L) = L, so they
-    became a 33rd row apart from lo, the stripe stopped winding (spanning 0, aspect 6.6), the grid
-    spacing was L/33, and a disc across the boundary split in two."""
+    them (+-2.2e-19 on cavity-2d, more nodes on a mesh read back from a checkpoint; session 29):
+    the nodes at -eps are still the images of those at hi. Before the fix mod(-eps, L) = L: on
+    cavity-2d the grid spacing came out L/33, and after a restart a band stopped winding (spanning
+    0, aspect 6.6) and the model's areas counted nodes twice."""
     rng = np.random.default_rng(3)
 
     def rough(snap):
