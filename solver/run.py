@@ -107,6 +107,26 @@ def _segment_of(fields_file: str) -> int:
     return int(stem[len("fields.r"):]) if stem.startswith("fields.r") else 0
 
 
+def _earlier_fields(ckpt: Path, outdir: Path, segment: int, prev: dict, comm) -> list[str]:
+    """The fields files of the segments before this one (a killed later attempt is replaced).
+    A restart into another directory than the checkpoint's run copies them from that run, so
+    the new directory holds the whole history (fields.xdmf, fields.r1.xdmf, ...)."""
+    source = ckpt.parent.parent
+    src_summary = records.read_summary(source) if source.resolve() != Path(outdir).resolve() else None
+    listed = prev["fields_files"] if "fields_files" in prev else (src_summary or {}).get("fields_files", ["fields.xdmf"])
+    earlier = [f for f in listed if _segment_of(f) < segment]
+    if src_summary is None:
+        return earlier
+
+    def copy():
+        for name in earlier:
+            for part in (Path(name), Path(name).with_suffix(".h5")):
+                if (source / part).is_file() and not (Path(outdir) / part).is_file():
+                    shutil.copy2(source / part, Path(outdir) / part)
+    collective.on_rank0(comm, f"copying the earlier segments' fields from {source} to {outdir}", copy)
+    return earlier
+
+
 def _start_from(scene, ckpt_path, outdir, comm, progress):
     ckpt = checkpoint.locate(ckpt_path)
     meta = records.read_meta(ckpt)
@@ -124,8 +144,7 @@ def _start_from(scene, ckpt_path, outdir, comm, progress):
              "metrics": [m for m in rec.get("metrics", prev.get("metrics", [])) if m["t"] <= t],
              "bounds_min": dict(rec.get("bounds_min", prev.get("bounds_min", {}))),
              "bound_rejections": meta["counts"].get("bound_rejections", 0), "last_checkpoint": str(ckpt),
-             # the files of the segments before this one (a killed later attempt is replaced)
-             "fields_files": [f for f in prev.get("fields_files", ["fields.xdmf"]) if _segment_of(f) < segment],
+             "fields_files": _earlier_fields(ckpt, outdir, segment, prev, comm),
              "segments": [g for g in rec.get("segments", []) if g["segment"] < segment] +
                          [{"segment": segment, "t": t, "step": step, "ranks": comm.size, "changed": changed,
                            "petsc_options": list(records.PETSC_COMMAND_LINE)}]}

@@ -201,6 +201,25 @@ def test_restart_numerics_recorded_per_segment(small_run, tmp_path):
     assert s["fields_files"] == ["fields.xdmf", "fields.r1.xdmf"]
 
 
+def test_restart_into_another_directory_holds_the_whole_run(small_run, tmp_path):
+    """`--restart A --output B` (a study's --continue-from): B gets A's earlier fields files, so
+    fields.read(B) and the plots see every output time, not only the new segment's (session 29:
+    D = 2 seed 1's frames after its restart showed t >= 0.86 only)."""
+    src = _copy(small_run, tmp_path / "a")
+    t_src, x_src, v_src = fields.read(src, "phi_g")
+    out = tmp_path / "b"
+    run_cli("run", "--restart", str(src), "--output", str(out), "--set", "time.t_end=0.0003",
+            "--set", "time.output_times=[0.00025, 0.0003]", "--quiet", timeout=60)
+    s = summary(out)
+    assert s["status"] == "completed" and s["fields_files"] == ["fields.xdmf", "fields.r1.xdmf"]
+    assert (out / "fields.h5").is_file() and (out / "fields.r1.h5").is_file()
+    t, x, v = fields.read(out, "phi_g")
+    np.testing.assert_allclose(t, sorted(set(t_src) | {2.5e-4, 3e-4}), rtol=1e-12)
+    np.testing.assert_array_equal(v[:len(t_src)], v_src)      # A's outputs, as A wrote them
+    assert summary(src)["fields_files"] == ["fields.xdmf"]    # A is read, not changed
+    assert not list(src.glob("fields.r*"))
+
+
 def test_restart_step_is_the_checkpoints_unless_dt0_is_set(small_run, tmp_path):
     """A restart takes its first step with the checkpoint's dt; `--set solver.dt0=...` replaces it
     (after a collapse the checkpoint of the last good state holds the last dt tried, 3e-28 in
