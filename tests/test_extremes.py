@@ -46,11 +46,11 @@ def test_case_keeps_the_contract(suite, case):
 #: toward phi_s = 0), 0.611 twice for D = 20). Every other case completes.
 STOPS = {"compaction-Theta-1e-8": (1.281, "min phi_s", "x = 0.000000"),
          "compaction-D-20": (0.611, "min phi_l", "x = 1.000000")}
-#: the 2D strip's stops (issue 12): Newton fails as a cavity opens, the diagnostic naming the
-#: solid fraction there; when depends on round-off (the slip planes' sliding mode grows from it:
-#: t = 8.4e-4 and 6.46e-4 for two output schedules of the Theta case), so only an upper bound of
-#: the time and of min phi_s (measured 2.6e-5 and 8.2e-4) is asserted
-STOPS_2D = {"cavity-2d-strip-Theta-1e-4": (0.002, 1e-4), "cavity-2d-strip-D-20": (0.002, 5e-3)}
+#: the 2D strip's stops (issue 12): with the forms before session 28 Theta = 1e-4 and D = 20 stopped as
+#: a cavity opened (Newton, the diagnostic naming the solid fraction there); they complete now, and so
+#: does Theta = 1e-8 (run/suites/extremes.toml). A case listed here must stop before t_max with
+#: min phi_s below the bound
+STOPS_2D: dict[str, tuple[float, float]] = {}
 
 
 @serial_only
