@@ -26,7 +26,7 @@ PAPER_LAMBDA_D = scene.load("cavity").parameters["Lambda_d"]
 
 @pytest.fixture(scope="module")
 def interval_runs(tmp_path_factory):
-    p = scene.load("cavity-2d").parameters     # Theta 1e-3: the 1D scene's 1e-4 is too soft in 2D
+    p = scene.load("cavity-2d").parameters     # its Theta, 1e-3 (the 1D scene's is 1e-4: docstring below)
     return run_scenes(tmp_path_factory, "tpp1d", {
         "uniaxial": scene.load("cavity", EARLY + [f"Theta={p['Theta']}", f"Lambda_d={PAPER_LAMBDA_D}"]),
         "eulerian": scene.load("cavity-2d", EARLY + ["mesh.domain=[0.0, 1.0]", "mesh.cells=400", "eta_s=0",
@@ -41,9 +41,11 @@ def test_interval_equals_the_1d_cavity_model(interval_runs):
     """400 Q3 cells against the scene's 1000 P1 cells at cavity-2d's Theta, through the
     cavities' opening (t = 1e-3: packing 0.674) to t = 4e-3. Measured (Theta = 1e-3): 6 = 6
     cavities at each time; packing 0.67412 / 0.67366, 0.69117 / 0.69112, 0.69156 / 0.69151; mean
-    widths 0.0285 / 0.0283, 0.0308 / 0.0304, 0.0310 / 0.0304 (session 28; at Theta = 1e-4: within 2e-4 and 3 %; the
-    Eulerian widths are counted on 401 output vertices: +-0.0025). The gas and the solid
-    conserved (1e-10), the free energy falls."""
+    widths 0.0285 / 0.0283, 0.0308 / 0.0304, 0.0310 / 0.0304 (session 28; the Eulerian widths
+    are counted on 401 output vertices: +-0.0025). At Theta = 1e-4 it agreed within 2e-4 and
+    3 % with exact linear solves (session 28), and collapses at t = 9e-4 under cavity-2d's
+    inexact Newton (session 30, docs/model.md). The gas and the solid conserved (1e-10), the
+    free energy falls."""
     if MPI.COMM_WORLD.rank != 0:
         return
     s1, s2 = (records.read_summary(f"{interval_runs}/{k}") for k in ("uniaxial", "eulerian"))
