@@ -3,6 +3,7 @@ checkpoints, summary.json (engine.records)."""
 from __future__ import annotations
 
 import fcntl
+import gc
 import os
 import shutil
 import time
@@ -75,10 +76,27 @@ def run(scene: Scene, outdir: Path, restart: str | None = None, quiet: bool = Fa
     wall0 = time.perf_counter()
     recorders.reset_peak_memory()     # summary.json's peak memory is this run's, not the process's
     lock = OutputLock(outdir, comm)
+    together = False        # every rank left _run alike (a return, or the collective RunFailure)
     try:
-        return _run(scene, outdir, restart, quiet, comm, wall0)
+        code = _run(scene, outdir, restart, quiet, comm, wall0)
+        together = True
+        return code
+    except RunFailure:
+        together = True
+        raise
     finally:
         lock.release()
+        if together:        # a collective clean-up after one rank's own error would hang, not end
+            release_memory(comm)
+
+
+def release_memory(comm) -> None:
+    """Free what a finished run still holds (its matrices, LU factors and forms sit in reference
+    cycles) now, not at the collector's next pass: a study runs its members in one process, and
+    each default-box member left ~1.5 GB behind until the kernel killed a 10-member study at 13 GB
+    (session 30). PETSc objects on a parallel communicator are destroyed collectively."""
+    gc.collect()
+    PETSc.garbage_cleanup(comm)
 
 
 def _start_fresh(scene, outdir, comm):

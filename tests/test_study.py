@@ -337,3 +337,27 @@ def test_a_study_continues_the_members_of_another(tmp_path):
     assert row["members"] == 2 and row["formed"] == 2
     assert row["formation_t_mean"] == pytest.approx(np.mean(formed))
     assert study["continued_from"] == str(first)
+
+
+def test_members_in_one_process_leave_no_memory_behind(tmp_path):
+    """A study runs its members in one process (solver.studies.run_members). Each run's matrices,
+    LU factors and forms sit in reference cycles, and until session 30 they stayed until Python's
+    collector happened to run: ~1.5 GB per default-box member, and the kernel killed a 10-member
+    cavity-2d study at 13 GB. Measured on this 12 x 12 box, the resident memory after each of the
+    four members: 504, 728, 953, 953 MiB without the release at a run's end, 504, 530, 530, 530
+    with it."""
+    from mpi4py import MPI
+
+    from engine import scene
+    from solver.run import run
+
+    def rss_mib():
+        return int(open("/proc/self/statm").read().split()[1]) * 4096 / 2**20
+    after = []
+    for seed in (1, 2, 3, 4):
+        sc = scene.load("cavity-2d", ["mesh.cells=[12, 12]", "time.t_end=2e-5", "time.output_times=[1e-5, 2e-5]",
+                                      f"initial.seed={seed}"])
+        assert run(sc, tmp_path / f"m{seed}", quiet=True, comm=MPI.COMM_SELF) == 0
+        after.append(rss_mib())
+    print("resident memory after each member (MiB):", [round(a) for a in after])
+    assert after[-1] - after[0] < 100, after
