@@ -195,7 +195,7 @@ REUSE_OPTIONS = {
 #: refreshed. A product costs one residual (13 ms on the default cavity-2d box against 25 ms for
 #: the assembled matrix's MatMult and 0.7 s for its assembly). GMRES stops at 1e-5: finite
 #: differences of relative step 1e-8 cannot resolve 1e-8; 1e-5 costs the 1D cavity scene 2 % more
-#: Newton iterations than the exact solve, 1e-3 12 % (README, "Matrix-free products")
+#: Newton iterations than the exact solve, 1e-3 12 % (docs/cavity-notes.md, "Matrix-free products")
 REUSE_OPTIONS["matrix-free"] = {**REUSE_OPTIONS["reuse-lu"], "snes_mf_operator": True, "ksp_rtol": 1e-5}
 
 

@@ -1,7 +1,7 @@
 """MUMPS's dense fronts run on an optimised BLAS (docker/packages.txt: libopenblas0-serial),
 not on netlib's reference BLAS, which Debian installs by default: measured on the cavity-2d box
 (5 steps from t = 9.06e-4, 1 rank), 8.0 s per factorisation with netlib, 1.47 s with OpenBLAS,
-the whole window 65 s against 37 s (README, "The cost")."""
+the whole window 65 s against 37 s (docs/cavity-notes.md, "The cost")."""
 from pathlib import Path
 
 import numpy as np

@@ -17,7 +17,7 @@ to rounding, whatever the state's boundary values (the terms cancel point by poi
 integration by parts is needed). A scheme without it (the equilibrium tested with the solid's
 motion, F du/dt being no discrete function, or mu_l div zeta against the continuity's
 v_s . grad q) creates energy where the deformation is large and under-resolved: at the 2D
-cavities' tips, where the runs crawled (README, "The energy law of the discrete scheme").
+cavities' tips, where the runs crawled (docs/cavity-notes.md, "The energy law of the discrete scheme").
 """
 import numpy as np
 import pytest

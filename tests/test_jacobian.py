@@ -6,7 +6,7 @@ periodic constraint, the frame's multipliers, the shift a).
 
 Session 26 ran this on D = 2 seed 2's damaged state at t = 0.0118 (cells at J 66) to find why Newton
 converges only linearly there: slopes 2.00-2.14 in every field, so the Jacobian is exact and the
-slow Newton solves come from the residual's own nonlinearity (README, "Newton failures past
+slow Newton solves come from the residual's own nonlinearity (docs/cavity-notes.md, "Newton failures past
 formation")."""
 import numpy as np
 import pytest

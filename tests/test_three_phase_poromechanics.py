@@ -303,7 +303,7 @@ def test_box_kill9_restart_on_one_rank(box_runs, tmp_path):
 @serial_only
 def test_a_restart_moves_the_pin_without_a_jump(pinned_runs, tmp_path):
     """solver.pin_at moves the frame's pin on a restart (a cavity forming at the default centre
-    node slows the steps: README, *To t = 1 at D = 1.5*). The node there keeps the value the
+    node slows the steps: docs/cavity-notes.md, *To t = 1 at D = 1.5*). The node there keeps the value the
     state has (Problem.hold_pins), so the run goes on as with the pin where it was: the fields
     at 3e-4 within 1e-4 of the unmoved restart's (the frames differ by a uniform drift; measured
     1.6e-5 in phi_g, 3.2e-5 in X_0). Held at 0 instead, the restart starts from an inconsistent

@@ -30,7 +30,7 @@ equilibrium is tested with the changes du of the discrete u_s (so du = du_s/dt i
 stationarity over the discrete rate) and the pressure enters it as zeta.grad mu_l, the continuity
 equation's own bilinear form. Tested with the solid's motion zeta itself (F du/dt is no discrete
 function) and with mu_l div zeta, the scheme created energy at the under-resolved tips of the 2D
-cavities, where the runs crawled (README, "The energy law of the discrete scheme").
+cavities, where the runs crawled (docs/cavity-notes.md, "The energy law of the discrete scheme").
 eta_s, a Kelvin-Voigt viscosity of the skeleton, is not in the paper (eta_s = 0 is its model): its
 skeleton moves instantly, which the damaged box cannot follow (docs/model.md). With phi_g = 0 this
 is the poromechanics model; in 1D its mu_g - mu_l = nu_g - nu_l is the 1D model's (Eqs. PhiGND,
