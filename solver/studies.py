@@ -298,6 +298,55 @@ def _stats(ms, key: str, factor: float = 1.0, only_with_cavities: bool = True) -
     return (float(v.mean()), float(v.std())) if v.size else (0.0, 0.0)
 
 
+def _centred(m: dict) -> int:
+    """The cavities of the metrics m that have a centroid (in 2D/3D: not spanning the box)."""
+    return m.get("cavities", 0) - m.get("cavity_spanning", 0)
+
+
+#: per member (cavity_members.csv): formation_* at the first output with a cavity, most_* at the
+#: first output with the largest count, unprefixed at the final time
+MEMBER_COLUMNS = ("D", "seed", "status", "steps", "rejected", "wall_time", "formation_t", "formation_cavities",
+                  "most_t", "most_cavities", "most_spacing", "t", "cavities", "spacing", "width", "aspect",
+                  "circularity", "spanning", "packing_phi_s")
+
+
+def member_record(D: float, row: dict, dim: int) -> dict:
+    """One member of the cavity-size study from its record: the cavities at formation (the first
+    output with one), at their most (the first output with the largest count) and at the end. The
+    nearest-neighbour spacing only where two or more cavities have centroids (a single cavity's
+    is the box length, the distance to its own periodic image: not a spacing of cavities), the
+    shape where one has; None where a value does not exist."""
+    s = records.read_summary(Path(row["output"])) or {}
+    ms = s.get("metrics") or []
+    size_key, factor = _size_keys(dim)
+    formed = next((m for m in ms if m.get("cavities", 0) > 0), None)
+    most = max(ms, key=lambda m: (m.get("cavities", 0), -m["t"])) if formed else None
+    end = ms[-1] if ms else {}
+
+    def spacing(m):
+        return m.get("cavity_spacing_mean") if m and _centred(m) >= 2 else None
+
+    def shape(key):
+        return end.get(key) if dim > 1 and _centred(end) > 0 else None
+    has = end.get("cavities", 0) > 0
+    return {"D": D, "seed": int(row["member"].split("seed=")[1]), "status": row["status"],
+            "steps": s.get("steps"), "rejected": s.get("rejected"), "wall_time": s.get("wall_time"),
+            "formation_t": formed["t"] if formed else None,
+            "formation_cavities": formed["cavities"] if formed else 0,
+            "most_t": most["t"] if most else None, "most_cavities": most["cavities"] if most else 0,
+            "most_spacing": spacing(most), "t": end.get("t"), "cavities": end.get("cavities", 0),
+            "spacing": spacing(end), "width": factor * end[size_key] if has and size_key in end else None,
+            "aspect": shape("cavity_aspect_mean"), "circularity": shape("cavity_circularity_mean"),
+            "spanning": end.get("cavity_spanning", 0), "packing_phi_s": end.get("packing_phi_s")}
+
+
+def _mean_std(values) -> tuple[float, float, int]:
+    """(mean, standard deviation, how many) of the values that are not None; NaN for none."""
+    import numpy as np
+    v = np.array([x for x in values if x is not None], dtype=float)
+    return (float(v.mean()), float(v.std()), int(v.size)) if v.size else (float("nan"), float("nan"), 0)
+
+
 def lsa_of_scene(sc, D: float):
     """The LSA of the scene's base state at D: in 2D/3D of a plane wave along x, uniaxial with the
     base state's lateral stretch lambda_lat in each of the other directions (forms.uniaxial)."""
@@ -376,7 +425,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     base = members[0][1]
     dim = meshes.dim(base.mesh)
     size_key, factor = _size_keys(dim)
-    table = []
+    table, records_all = [], []
     for D in D_list:
         done = [r for r in rows if r["member"].startswith(f"D={D:g}/") and r["status"] == "completed"]
         ms = [r["metrics"] for r in done]
@@ -396,10 +445,18 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
             row["spanning_mean"] = _stats(ms, "cavity_spanning", only_with_cavities=False)[0]
         formed = [m for m in formed if m]
         row["formed"] = len(formed)
-        row["formation_t_mean"] = _stats(formed, "t")[0]
+        row["formation_t_mean"], row["formation_t_std"] = _stats(formed, "t")
         row["formation_cavities_mean"] = _stats(formed, "cavities")[0]
         for key, (metric, f) in sizes.items():
             row[f"formation_{key}_mean"], row[f"formation_{key}_std"] = _stats(formed, metric, f)
+        per = [member_record(D, r, dim) for r in done]
+        records_all.extend(member_record(D, r, dim) for r in rows if r["member"].startswith(f"D={D:g}/"))
+        row["most_cavities_mean"], row["most_cavities_std"], _ = _mean_std(m["most_cavities"] for m in per)
+        row["most_t_mean"] = _mean_std(m["most_t"] for m in per)[0]
+        row["packing_phi_s_mean"], row["packing_phi_s_std"], _ = _mean_std(m["packing_phi_s"] for m in per)
+        for key in ("most_spacing", "spacing"):     # over the members with two or more centred cavities
+            k = "most_neighbours" if key == "most_spacing" else "neighbours"
+            row[f"{k}_mean"], row[f"{k}_std"], row[f"{k}_members"] = _mean_std(m[key] for m in per)
         row.update({"lsa_pi_over_kstar": stability.cavity_size_estimate or 0.0,
                     "lsa_wavelength": (2 * np.pi / stability.k_star) if not stability.stable else 0.0})
         table.append(row)
@@ -408,6 +465,10 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         wtr = csv.DictWriter(f, fieldnames=list(table[0]))
         wtr.writeheader()
         wtr.writerows(table)
+    with open(outdir / "cavity_members.csv", "w", newline="") as f:
+        wtr = csv.DictWriter(f, fieldnames=MEMBER_COLUMNS)
+        wtr.writeheader()
+        wtr.writerows({k: ("" if v is None else v) for k, v in m.items()} for m in records_all)
     width = "the mean width of the regions phi_s < 0.05" if dim == 1 else \
         "twice the mean equivalent radius of the regions phi_s < 0.05 (the equivalent diameter)"
     spacing = "the mean distance between successive cavities" if dim == 1 else \
@@ -417,18 +478,24 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         "continued_from": str(continue_from) if continue_from else None,
         "note": f"lsa_pi_over_kstar = pi/k* is half the fastest-growing wavelength: it compares with half "
                 f"the mean spacing of the cavities as they form (formation_*: the first output with a cavity); "
-                f"width is {width}; spacing is {spacing}; unprefixed: at the final time",
-        "table": table, "members": rows}, indent=1))
+                f"width is {width}; spacing is {spacing}; unprefixed: at the final time; most_*: at the "
+                f"first output with the largest count; neighbours_* and most_neighbours_*: the spacing over "
+                f"the members with two or more cavities that have a centroid (_members: how many); per member: "
+                f"cavity_members.csv",
+        "table": table, "members": rows, "member_records": records_all}, indent=1))
     from solver import plot
     png = plot.cavity_size(outdir, table)
     if not quiet:
         print(f"{scene_name}: pi/k* (LSA) is half the fastest-growing wavelength; compare with half the spacing")
+        print("  (most: the largest count of each member; neighbours/2: half the spacing over the members "
+              "with two or more cavities, how many in brackets)")
         print(f"{'D':>5s} {'n':>4s} {'cavities':>14s} {'width':>16s} {'spacing/2':>16s} {'pi/k*':>8s}"
-              + ("  aspect  circ.  thickness" if dim > 1 else ""))
+              f" {'most':>5s} {'neighbours/2':>20s}" + ("  aspect  circ.  thickness" if dim > 1 else ""))
         for t in table:
             print(f"{t['D']:5g} {t['members']:4d} {t['cavities_mean']:6.2f} ± {t['cavities_std']:5.2f} "
                   f"{t['width_mean']:7.4f} ± {t['width_std']:6.4f} {t['spacing_mean'] / 2:7.4f} ± "
-                  f"{t['spacing_std'] / 2:6.4f} {t['lsa_pi_over_kstar']:8.4f}"
+                  f"{t['spacing_std'] / 2:6.4f} {t['lsa_pi_over_kstar']:8.4f} {t['most_cavities_mean']:5.2f} "
+                  f"{t['neighbours_mean'] / 2:7.4f} ± {t['neighbours_std'] / 2:6.4f} ({t['neighbours_members']:2d})"
                   + (f"  {t['aspect_mean']:6.3f}  {t['circularity_mean']:5.3f}  {t['thickness_mean']:7.4f}"
                      if dim > 1 else ""))
         print(f"{outdir / 'cavity_size.csv'}\n{png}")

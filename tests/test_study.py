@@ -361,3 +361,42 @@ def test_members_in_one_process_leave_no_memory_behind(tmp_path):
         after.append(rss_mib())
     print("resident memory after each member (MiB):", [round(a) for a in after])
     assert after[-1] - after[0] < 100, after
+
+
+def _record(tmp_path, name, metrics, **extra):
+    out = tmp_path / name
+    out.mkdir(parents=True)
+    (out / "summary.json").write_text(json.dumps({"status": "completed", "steps": 50, "rejected": 7,
+                                                  "wall_time": 300.0, "metrics": metrics, **extra}))
+    return {"member": name, "status": "completed", "output": str(out)}
+
+
+def test_a_member_record_keeps_its_most_cavities_and_spaces_only_neighbours(tmp_path):
+    """Per member (cavity_members.csv), from hand-made outputs: formation is the first output with
+    a cavity, 'most' the first with the largest count (three at t = 2 and again at 3: t = 2), the
+    spacing only where two or more cavities have centroids. Session 30's table averaged a single
+    cavity's 0.125 (the distance to its own image) into the spacing: D = 2's spacing/2 read 0.0603
+    where its one member with two cavities has 0.0431."""
+    from solver.studies import _mean_std, member_record
+
+    def m(t, n, spanning=0, spacing=0.125, radius=0.02):
+        return {"t": t, "cavities": n, "cavity_spanning": spanning, "cavity_spacing_mean": spacing,
+                "cavity_radius_mean": radius, "cavity_aspect_mean": 2.5, "cavity_circularity_mean": 0.97,
+                "packing_phi_s": 0.67}
+    three = _record(tmp_path, "D=5/seed=001", [m(0, 0), m(1, 1), m(2, 3, spacing=0.06), m(3, 3, spacing=0.07),
+                                                m(4, 2, spacing=0.08, radius=0.03)])
+    one = _record(tmp_path, "D=5/seed=002", [m(0, 0), m(1.5, 1), m(4, 1, radius=0.025)])
+    band = _record(tmp_path, "D=5/seed=003", [m(0, 0), m(2.5, 2, spacing=0.125), m(4, 2, spanning=1, radius=0.04)])
+    none = _record(tmp_path, "D=5/seed=004", [m(0, 0), m(4, 0, radius=0.0)])
+    a, b, c, d = (member_record(5.0, r, 2) for r in (three, one, band, none))
+    assert (a["seed"], a["formation_t"], a["formation_cavities"]) == (1, 1, 1)
+    assert (a["most_t"], a["most_cavities"], a["most_spacing"]) == (2, 3, 0.06)
+    assert (a["t"], a["cavities"], a["spacing"], a["width"]) == (4, 2, 0.08, 0.06)
+    assert (b["most_cavities"], b["most_spacing"], b["spacing"], b["width"]) == (1, None, None, 0.05)
+    assert (c["most_spacing"], c["spacing"], c["aspect"], c["spanning"]) == (0.125, None, 2.5, 1)
+    assert (d["formation_t"], d["most_t"], d["width"], d["aspect"], d["spacing"]) == (None, None, None, None, None)
+    assert (a["steps"], a["rejected"], a["wall_time"], a["status"]) == (50, 7, 300.0, "completed")
+    mean, std, n = _mean_std(r["spacing"] for r in (a, b, c, d))
+    assert (mean, std, n) == (0.08, 0.0, 1)
+    assert _mean_std(r["most_cavities"] for r in (a, b, c, d)) == pytest.approx((1.5, 1.118034, 4))
+    assert np.isnan(_mean_std([None, None])[0])
