@@ -449,8 +449,9 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         row["formation_cavities_mean"] = _stats(formed, "cavities")[0]
         for key, (metric, f) in sizes.items():
             row[f"formation_{key}_mean"], row[f"formation_{key}_std"] = _stats(formed, metric, f)
-        per = [member_record(D, r, dim) for r in done]
-        records_all.extend(member_record(D, r, dim) for r in rows if r["member"].startswith(f"D={D:g}/"))
+        mine = [member_record(D, r, dim) for r in rows if r["member"].startswith(f"D={D:g}/")]
+        records_all.extend(mine)
+        per = [m for m in mine if m["status"] == "completed"]
         row["most_cavities_mean"], row["most_cavities_std"], _ = _mean_std(m["most_cavities"] for m in per)
         row["most_t_mean"] = _mean_std(m["most_t"] for m in per)[0]
         row["packing_phi_s_mean"], row["packing_phi_s_std"], _ = _mean_std(m["packing_phi_s"] for m in per)
