@@ -219,7 +219,8 @@ def _parser() -> argparse.ArgumentParser:
                                     "energy.png (free energy and metrics) into OUTPUT_DIR.")
     pl.add_argument("output_dir", type=Path, nargs="+",
                     help="a run's output directory; several compaction runs (or a compaction sweep "
-                         "directory) give the compaction figure with its RMS inset")
+                         "directory) give the compaction figure with its RMS inset; a cavity-size study's "
+                         "directory its cavity_size.png again")
     pl.add_argument("--fields", nargs="+", help="field names (default: all but the potentials)")
     pl.add_argument("--times", nargs="+", type=float, help="output times to show (nearest written)")
     return ap
@@ -352,9 +353,11 @@ def main(argv=None) -> int:
     if args.command == "plot":
         from engine import records
         from solver import plot
-        dirs = []
+        dirs, pngs = [], []
         for d in args.output_dir:
-            if (d / "sweep.json").is_file():
+            if (d / "cavity_size.json").is_file():     # a cavity-size study: its figure drawn again
+                pngs.append(plot.cavity_size_study(d))
+            elif (d / "sweep.json").is_file():
                 dirs += [Path(m["output"]) for m in json.loads((d / "sweep.json").read_text())["members"]]
             elif records.has_summary(d):
                 dirs.append(d)
@@ -363,7 +366,6 @@ def main(argv=None) -> int:
                 return 2
         models = {records.read_summary(d)["model"] for d in dirs}
         from forms.models import MODELS
-        pngs = []
         figure = MODELS[next(iter(models))].ensemble_figure if len(models) == 1 else None
         if figure:   # e.g. the compaction figure, with the RMS inset for several runs
             pngs.append(plot.ENSEMBLE[figure](dirs, args.output_dir[0]))

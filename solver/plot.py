@@ -160,8 +160,11 @@ def compaction(outdirs, target: Path) -> Path:
 ENSEMBLE = {"compaction": compaction}
 
 
-def cavity_size(outdir: Path, table) -> Path:
-    """Cavity size against D: ensemble mean and standard deviation (band), LSA pi/k* (Fig. Size)."""
+def cavity_size(outdir: Path, table, dim: int = 1, box=None, members=()) -> Path:
+    """Cavity size against D: ensemble mean and standard deviation (band), LSA pi/k* (Fig. Size);
+    in 2D/3D cavity_size_nd (box: the periodic box's side lengths, members: the member records)."""
+    if dim > 1:
+        return cavity_size_nd(outdir, table, box, members)
     D = np.array([t["D"] for t in table])
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for key, label, color in (("width", "mean cavity width (phi_s < 0.05)", "black"),
@@ -173,6 +176,67 @@ def cavity_size(outdir: Path, table) -> Path:
     ax.plot(D, [t["lsa_pi_over_kstar"] for t in table], "s--", color="tab:orange", label=r"LSA $\pi/k^*$")
     ax.set_xlabel(r"$\mathcal{D}$"), ax.set_ylabel(r"$\Delta_g$")
     ax.legend(fontsize=8)
+    return _save(fig, Path(outdir) / "cavity_size.png")
+
+
+def cavity_size_study(study_dir: Path) -> Path:
+    """cavity_size.png of a cavity-size study's directory again, from its cavity_size.json (a study
+    written before the json held its box: the box of its scene with the study's --set)."""
+    from engine import mesh, scene
+    study = json.loads((Path(study_dir) / "cavity_size.json").read_text())
+    box = study.get("box")
+    if box is None:
+        cfg = scene.load(study["scene"], study.get("set") or []).mesh
+        box = [hi - lo for lo, hi in mesh.axes(cfg)]
+    return cavity_size(study_dir, study["table"], len(box), box, study.get("member_records") or ())
+
+
+def _when(members, key: str) -> str:
+    """'t = T' if every member's `key` time is the same T, else 'each D's window end'."""
+    ts = {round(float(m[key]), 12) for m in members if m.get(key) not in (None, "")}
+    return f"t = {ts.pop():g}" if len(ts) == 1 else "each member's end"
+
+
+def cavity_size_nd(outdir: Path, table, box, members=()) -> Path:
+    """The 2D/3D study against D (cavity_size.png): left, half the nearest-neighbour spacing (over
+    the members with two or more centred cavities, how many beside each point) at the most cavities
+    and at the end, the equivalent diameter at the end and the LSA's pi/k*, with the largest half
+    spacing two cavities can have in the periodic box (L/sqrt(2) apart in a square: centre and
+    corner); right, the cavity count at its most and at the end against (L k*/2 pi)^dim, the
+    cavities of a square lattice of the LSA wavelength in the box."""
+    box = [float(b) for b in box]
+    dim = len(box)
+    D = np.array([t["D"] for t in table], dtype=float)
+    col = lambda key: np.array([float(t[key]) for t in table])   # noqa: E731
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for key, label, style in (("most_neighbours", "half the nearest-neighbour spacing, most cavities", "o-"),
+                              ("neighbours", f"half the nearest-neighbour spacing, {_when(members, 't')}", "o:")):
+        m, sd = col(f"{key}_mean") / 2, col(f"{key}_std") / 2
+        ax.errorbar(D, m, yerr=sd, fmt=style, color="tab:blue", capsize=3, label=label,
+                    mfc="tab:blue" if key == "most_neighbours" else "white")
+        for d, y, n in zip(D, m, col(f"{key}_members")):
+            if np.isfinite(y):
+                ax.annotate(f"{int(n)}", (d, y), textcoords="offset points",
+                            xytext=(5, -10) if ":" in style else (-14, 4), fontsize=7, color="tab:blue")
+    ax.errorbar(D, col("width_mean"), yerr=col("width_std"), fmt="s-", color="black", capsize=3,
+                label=f"equivalent diameter, {_when(members, 't')}")
+    ax.plot(D, col("lsa_pi_over_kstar"), "^--", color="tab:orange", label=r"LSA $\pi/k^*$")
+    ax.axhline(min(box) / (2 * np.sqrt(dim)), color="grey", ls=":", lw=1)
+    ax.annotate(r"the box's largest half spacing, $L/(2\sqrt{%d})$" % dim, (D.max(), min(box) / (2 * np.sqrt(dim))),
+                textcoords="offset points", xytext=(0, 3), fontsize=7, color="grey", ha="right")
+    ax.set_xlabel(r"$\mathcal{D}$"), ax.set_ylabel("length")
+    ax.legend(fontsize=7, loc="upper right")
+    lattice = np.prod(box) * (col("lsa_wavelength") ** -float(dim))
+    lattice[col("lsa_wavelength") <= 0] = np.nan
+    bx.errorbar(D, col("most_cavities_mean"), yerr=col("most_cavities_std"), fmt="o-", color="tab:blue",
+                capsize=3, label="most cavities")
+    bx.errorbar(D, col("cavities_mean"), yerr=col("cavities_std"), fmt="o:", color="tab:blue", mfc="white",
+                capsize=3, label=f"cavities, {_when(members, 't')}")
+    bx.plot(D, lattice, "^--", color="tab:orange",
+            label=r"$(L k^*/2\pi)^{%d}$: a square lattice of the LSA wavelength" % dim)
+    bx.set_xlabel(r"$\mathcal{D}$"), bx.set_ylabel("cavities per box")
+    bx.set_ylim(bottom=0)
+    bx.legend(fontsize=7)
     return _save(fig, Path(outdir) / "cavity_size.png")
 
 

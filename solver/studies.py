@@ -424,6 +424,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         return code
     base = members[0][1]
     dim = meshes.dim(base.mesh)
+    box = [hi - lo for lo, hi in meshes.axes(base.mesh)]
     size_key, factor = _size_keys(dim)
     table, records_all = [], []
     for D in D_list:
@@ -475,7 +476,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     spacing = "the mean distance between successive cavities" if dim == 1 else \
         "the mean nearest-neighbour distance of the cavities' centroids (minimum image; one cavity: the box length)"
     (outdir / "cavity_size.json").write_text(json.dumps({
-        "scene": scene_name, "set": list(overrides), "set_at": [list(a) for a in set_at],
+        "scene": scene_name, "set": list(overrides), "set_at": [list(a) for a in set_at], "box": box,
         "continued_from": str(continue_from) if continue_from else None,
         "note": f"lsa_pi_over_kstar = pi/k* is half the fastest-growing wavelength: it compares with half "
                 f"the mean spacing of the cavities as they form (formation_*: the first output with a cavity); "
@@ -485,7 +486,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
                 f"cavity_members.csv",
         "table": table, "members": rows, "member_records": records_all}, indent=1))
     from solver import plot
-    png = plot.cavity_size(outdir, table)
+    png = plot.cavity_size(outdir, table, dim, box, records_all)
     if not quiet:
         print(f"{scene_name}: pi/k* (LSA) is half the fastest-growing wavelength; compare with half the spacing")
         print("  (most: the largest count of each member; neighbours/2: half the spacing over the members "

@@ -68,6 +68,11 @@ def test_cavity_size_study_2d_uses_the_plane_base_state(tmp_path):
     expected = lsa.derived({**p, "lateral_dims": 1}, scene.load("cavity-2d").energy_terms).cavity_size_estimate
     assert row["lsa_pi_over_kstar"] == pytest.approx(expected, rel=1e-9)
     assert abs(row["lsa_pi_over_kstar"] / 0.05268 - 1) > 0.01
+    # the box of the figure's lattice count (L k*/2 pi)^2 and largest spacing; `plot` draws it again
+    assert study["box"] == pytest.approx([0.125, 0.125])
+    (out / "cavity_size.png").unlink()
+    assert run_cli("plot", str(out)).stdout.split() == [str(out / "cavity_size.png")]
+    assert (out / "cavity_size.png").is_file()
     # bench/formation_times.py reads the study: the seed's amplitudes in the box's unstable waves
     # (at D = 2: |k| = 50.3 and the diagonals' 71.1 lie below the cut-off), no cavity by 1e-4
     import csv
