@@ -148,7 +148,10 @@ class Scene:
     def output_times(self) -> list[float]:
         t = self.time
         if t["output_times"] or t["output_every"]:   # times past t_end are dropped, t_end is always written
-            return sorted({float(x) for x in [*t["output_times"], *self._every()] if x < t["t_end"]} | {t["t_end"]})
+            times = sorted({float(x) for x in [*t["output_times"], *self._every()] if x < t["t_end"]} | {t["t_end"]})
+            # one output for times that differ by round-off only (8e-5 + 40 x 2e-6 = 1.5999999999999999e-4
+            # beside t_end = 1.6e-4), the later one kept: t_end itself
+            return [a for a, b in zip(times, times[1:]) if b - a > 1e-12 * abs(b)] + [t["t_end"]]
         n, t0, t1 = t["outputs"], t["t0"], t["t_end"]
         if t["spacing"] == "linear" or n == 1:
             return [t0 + (t1 - t0) * (i + 1) / n for i in range(n)]

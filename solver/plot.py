@@ -240,6 +240,39 @@ def cavity_size_nd(outdir: Path, table, box, members=()) -> Path:
     return _save(fig, Path(outdir) / "cavity_size.png")
 
 
+def coarsening(outdir: Path, curves, dim: int) -> Path | None:
+    """Cavities per box and their mean size against t, per D (cavity_coarsening.png), from the
+    rows of studies.coarsening_curves (the mean and standard deviation over the members at each
+    output time). None: no rows."""
+    if not curves:
+        return None
+    label = "mean width" if dim == 1 else "mean area"
+    Ds = sorted({r["D"] for r in curves})
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for i, D in enumerate(Ds):
+        rows = [r for r in curves if r["D"] == D]
+        t = np.array([r["t"] for r in rows])
+        col = lambda key: np.array([r[key] for r in rows], dtype=float)   # noqa: E731
+        color = plt.cm.viridis(i / max(1, len(Ds) - 1))
+        mean, sd = col("cavities_mean"), col("cavities_std")
+        ax.plot(t, mean, "o-", ms=3, color=color,
+                label=rf"$\mathcal{{D}}$ = {D:g} ({max(r['members'] for r in rows)} members)")
+        ax.fill_between(t, mean - sd, mean + sd, color=color, alpha=0.15)
+        size, ss = col("size_mean"), col("size_std")
+        keep = np.isfinite(size)
+        bx.plot(t[keep], size[keep], "o-", ms=3, color=color)
+        bx.fill_between(t[keep], (size - ss)[keep], (size + ss)[keep], color=color, alpha=0.15)
+    for a in (ax, bx):
+        if a.lines and any(len(line.get_xdata()) for line in a.lines):
+            a.set_xscale("log")
+        a.set_xlabel("t")
+    ax.set_ylabel("cavities per box (phi_s < 0.05)")
+    ax.set_ylim(bottom=0)
+    bx.set_ylabel(f"{label} of a cavity (members with one)")
+    ax.legend(fontsize=7)
+    return _save(fig, Path(outdir) / "cavity_coarsening.png")
+
+
 def work_precision(outdir: Path, table, times, field: str = "phi_s") -> Path:
     """L2 error of a field against wall time, one panel per checked time (work-precision);
     markers: BDF order (P2 variants hollow), colour: time tolerance, labels: cells."""

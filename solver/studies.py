@@ -347,6 +347,32 @@ def _mean_std(values) -> tuple[float, float, int]:
     return (float(v.mean()), float(v.std()), int(v.size)) if v.size else (float("nan"), float("nan"), 0)
 
 
+#: cavity_coarsening.csv: per D and output time, over the members with an output there
+COARSENING_COLUMNS = ("D", "t", "members", "cavities_mean", "cavities_std", "size_mean", "size_std", "sized")
+
+
+def coarsening_curves(series: dict, dim: int) -> list[dict]:
+    """The cavity count and size against t per D: series {D: [the metrics of each output, per
+    member]}; one row per D and output time with the mean and standard deviation over the members
+    that have that output (count, with 0 for a member without a cavity) and over those with a
+    cavity (size: the 1D mean width, in 2D/3D the mean area or volume; `sized` how many; NaN for none)."""
+    size_key = "cavity_width_mean" if dim == 1 else "cavity_area_mean"
+    out = []
+    for D in sorted(series):
+        at = {}
+        for ms in series[D]:
+            for m in ms:
+                at.setdefault(round(float(m["t"]), 12), []).append(m)
+        for t in sorted(at):
+            n = [m.get("cavities", 0) for m in at[t]]
+            sizes = [m[size_key] for m in at[t] if m.get("cavities", 0) > 0 and m.get(size_key) is not None]
+            c_mean, c_std, members = _mean_std(n)
+            s_mean, s_std, sized = _mean_std(sizes)
+            out.append({"D": D, "t": t, "members": members, "cavities_mean": c_mean, "cavities_std": c_std,
+                        "size_mean": s_mean, "size_std": s_std, "sized": sized})
+    return out
+
+
 def lsa_of_scene(sc, D: float):
     """The LSA of the scene's base state at D: in 2D/3D of a plane wave along x, uniaxial with the
     base state's lateral stretch lambda_lat in each of the other directions (forms.uniaxial)."""
@@ -487,6 +513,14 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         "table": table, "members": rows, "member_records": records_all}, indent=1))
     from solver import plot
     png = plot.cavity_size(outdir, table, dim, box, records_all)
+    curves = coarsening_curves({D: [(records.read_summary(Path(r["output"])) or {}).get("metrics") or []
+                                    for r in rows if r["member"].startswith(f"D={D:g}/")
+                                    and r["status"] == "completed"] for D in D_list}, dim)
+    with open(outdir / "cavity_coarsening.csv", "w", newline="") as f:
+        wtr = csv.DictWriter(f, fieldnames=COARSENING_COLUMNS)
+        wtr.writeheader()
+        wtr.writerows(curves)
+    plot.coarsening(outdir, curves, dim)
     if not quiet:
         print(f"{scene_name}: pi/k* (LSA) is half the fastest-growing wavelength; compare with half the spacing")
         print("  (most: the largest count of each member; neighbours/2: half the spacing over the members "

@@ -83,6 +83,13 @@ def test_output_every_is_an_arithmetic_window():
     # joined with time.output_times; from t0 (not written itself) when output_from is not set
     s = scene.load("gas-liquid", ["time.t_end=1.0", "time.output_every=0.25", "time.output_times=[0.1]"])
     assert s.output_times() == [0.1, 0.25, 0.5, 0.75, 1.0]
+    # the window's last time 8e-5 + 40 x 2e-6 is 1.5999999999999999e-4 in floating point: one output
+    # at t_end = 1.6e-4, not two (cavity-size study at D = 5); distinct times close together stay
+    s = scene.load("gas-liquid", ["time.t_end=1.6e-4", "time.output_every=2e-6", "time.output_from=8e-5"])
+    t = s.output_times()
+    assert len(t) == 41 and t[-1] == 1.6e-4 and min(b - a for a, b in zip(t, t[1:])) > 1.9e-6
+    s = scene.load("gas-liquid", ["time.t_end=1.0", "time.output_times=[0.5, 0.5000001]"])
+    assert s.output_times() == [0.5, 0.5000001, 1.0]
     for bad, key in ((["time.output_from=0.5"], "time.output_from"),              # a start without an interval
                      (["time.t_end=1", "time.output_every=1e-9"], "time.output_every"),   # 1e9 outputs
                      (["time.t_end=1", "time.output_every=0.1", "time.output_from=2"], "time.output_from"),

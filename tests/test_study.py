@@ -2,6 +2,7 @@
 (formation = the first output with a cavity, the final metrics, means over the members with
 cavities), and against the LSA of the scene's base state (in 2D: the plane wave uniaxial with
 the lateral stretch lambda_lat, not the 1D relation)."""
+import csv
 import json
 
 import numpy as np
@@ -73,9 +74,11 @@ def test_cavity_size_study_2d_uses_the_plane_base_state(tmp_path):
     (out / "cavity_size.png").unlink()
     assert run_cli("plot", str(out)).stdout.split() == [str(out / "cavity_size.png")]
     assert (out / "cavity_size.png").is_file()
+    rows = list(csv.DictReader(open(out / "cavity_coarsening.csv")))   # t = 0 and the one output: no cavity yet
+    assert [(float(c["t"]), c["members"], float(c["cavities_mean"]), c["sized"]) for c in rows] == \
+        [(0.0, "1", 0.0, "0"), (1e-4, "1", 0.0, "0")]
     # bench/formation_times.py reads the study: the seed's amplitudes in the box's unstable waves
     # (at D = 2: |k| = 50.3 and the diagonals' 71.1 lie below the cut-off), no cavity by 1e-4
-    import csv
     import subprocess
     import sys
     from pathlib import Path
@@ -405,3 +408,28 @@ def test_a_member_record_keeps_its_most_cavities_and_spaces_only_neighbours(tmp_
     assert (mean, std, n) == (0.08, 0.0, 1)
     assert _mean_std(r["most_cavities"] for r in (a, b, c, d)) == pytest.approx((1.5, 1.118034, 4))
     assert np.isnan(_mean_std([None, None])[0])
+
+
+def test_the_coarsening_curves_average_each_output_over_the_members_that_have_it():
+    """cavity_coarsening.csv from hand-made outputs: the count at each output time over the
+    members written there (0 for one without a cavity), the area over those with a cavity; a time
+    only one member wrote (its own window) averages that one; D's apart."""
+    from solver.studies import coarsening_curves
+
+    def m(t, n, area=0.0):
+        return {"t": t, "cavities": n, "cavity_area_mean": area}
+    series = {2.0: [[m(1e-3, 0), m(2e-3, 1, 0.002), m(1.0, 1, 0.0024)],
+                    [m(1e-3, 1, 0.001), m(2e-3, 1, 0.004), m(3e-3, 2, 0.003), m(1.0, 1, 0.0026)]],
+              5.0: [[m(1e-4, 3, 0.0005)]]}
+    rows = coarsening_curves(series, 2)
+    at = {(r["D"], r["t"]): r for r in rows}
+    assert [(r["D"], r["t"]) for r in rows] == [(2.0, 1e-3), (2.0, 2e-3), (2.0, 3e-3), (2.0, 1.0), (5.0, 1e-4)]
+    r = at[2.0, 1e-3]
+    assert (r["members"], r["cavities_mean"], r["cavities_std"], r["size_mean"], r["sized"]) == (2, 0.5, 0.5, 0.001, 1)
+    r = at[2.0, 2e-3]
+    assert (r["cavities_mean"], r["size_mean"], r["size_std"], r["sized"]) == pytest.approx((1.0, 0.003, 0.001, 2))
+    assert (at[2.0, 3e-3]["members"], at[2.0, 3e-3]["cavities_mean"]) == (1, 2.0)
+    assert at[2.0, 1.0]["size_mean"] == pytest.approx(0.0025)
+    assert np.isnan(coarsening_curves({2.0: [[m(1e-3, 0)]]}, 2)[0]["size_mean"])
+    # 1D: the width
+    assert coarsening_curves({2.0: [[{"t": 1.0, "cavities": 3, "cavity_width_mean": 0.02}]]}, 1)[0]["size_mean"] == 0.02
