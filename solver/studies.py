@@ -360,9 +360,10 @@ def coarsening_curves(series: dict, dim: int) -> list[dict]:
     out = []
     for D in sorted(series):
         at = {}
-        for ms in series[D]:
-            for m in ms:
-                at.setdefault(round(float(m["t"]), 12), []).append(m)
+        for ms in series[D]:     # one output per time and member (runs before session 32 wrote a
+            own = {round(float(m["t"]), 12): m for m in ms}     # window's end twice, by round-off)
+            for t, m in own.items():
+                at.setdefault(t, []).append(m)
         for t in sorted(at):
             n = [m.get("cavities", 0) for m in at[t]]
             sizes = [m[size_key] for m in at[t] if m.get("cavities", 0) > 0 and m.get(size_key) is not None]

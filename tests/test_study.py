@@ -418,7 +418,7 @@ def test_the_coarsening_curves_average_each_output_over_the_members_that_have_it
 
     def m(t, n, area=0.0):
         return {"t": t, "cavities": n, "cavity_area_mean": area}
-    series = {2.0: [[m(1e-3, 0), m(2e-3, 1, 0.002), m(1.0, 1, 0.0024)],
+    series = {2.0: [[m(1e-3, 0), m(2e-3, 1, 0.002), m(1.0 - 1e-16, 1, 0.0024), m(1.0, 1, 0.0024)],
                     [m(1e-3, 1, 0.001), m(2e-3, 1, 0.004), m(3e-3, 2, 0.003), m(1.0, 1, 0.0026)]],
               5.0: [[m(1e-4, 3, 0.0005)]]}
     rows = coarsening_curves(series, 2)
@@ -429,7 +429,7 @@ def test_the_coarsening_curves_average_each_output_over_the_members_that_have_it
     r = at[2.0, 2e-3]
     assert (r["cavities_mean"], r["size_mean"], r["size_std"], r["sized"]) == pytest.approx((1.0, 0.003, 0.001, 2))
     assert (at[2.0, 3e-3]["members"], at[2.0, 3e-3]["cavities_mean"]) == (1, 2.0)
-    assert at[2.0, 1.0]["size_mean"] == pytest.approx(0.0025)
+    assert (at[2.0, 1.0]["members"], at[2.0, 1.0]["size_mean"]) == (2, pytest.approx(0.0025))   # one output each
     assert np.isnan(coarsening_curves({2.0: [[m(1e-3, 0)]]}, 2)[0]["size_mean"])
     # 1D: the width
     assert coarsening_curves({2.0: [[{"t": 1.0, "cavities": 3, "cavity_width_mean": 0.02}]]}, 1)[0]["size_mean"] == 0.02
