@@ -110,6 +110,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                "dt_max": (float, 0.0, _ge(0)), "max_steps": (int, 1_000_000, _gt(0)),
                "linear": (str, "direct", None), "jacobian": (str, "fresh", None),
                "refresh_its": (int, 8, _gt(0)), "project_bounds": (bool, True, None),
+               "newton_atol_ratio": (float, 1e-4, _gt(0)),
                "pin_at": (list, [], None), "frame": (str, "pin", None),
                "petsc": (dict, {}, None)},
     "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),

@@ -76,15 +76,17 @@ def _set_options(options: dict, prefix: str) -> None:
         _OURS.add(key)
 
 
-def newton_tolerances(rtol: float, atol: float) -> dict:
+def newton_tolerances(rtol: float, atol: float, atol_ratio: float = 1e-4) -> dict:
     """SNES tolerances tied to the time-error tolerances (a step's nonlinear error only has to
     stay well below the local error the adaptor accepts): snes_rtol = 1e-2 rtol, snes_atol =
-    1e-4 atol, never tighter than the fixed 1e-9 / 1e-10 they replace. Measured (cavity scene,
-    1000 cells, tol 1e-4, to t = 1): Newton iterations 1592 -> 1350, failed solves 34 -> 29, loop
-    5.9 -> 4.3 s, the metrics at t = 0.004 and 1 unchanged to 5 digits, L2(phi_s) against the
-    4000-cell reference 5.9e-3 / 8.7e-3 unchanged; 1e-4 / 1e-6 (1084 Newton) raised it to
-    8.9e-3 at t = 0.004; snes_stol 1e-6 instead saved 1 % (README, issue 13)."""
-    return {"snes_rtol": max(1e-9, 1e-2 * rtol), "snes_atol": max(1e-10, 1e-4 * atol)}
+    atol_ratio atol (solver.newton_atol_ratio, 1e-4), never tighter than the fixed 1e-9 / 1e-10
+    they replace. Measured (cavity scene, 1000 cells, tol 1e-4, to t = 1): Newton iterations 1592
+    -> 1350, failed solves 34 -> 29, loop 5.9 -> 4.3 s, the metrics at t = 0.004 and 1 unchanged
+    to 5 digits, L2(phi_s) against the 4000-cell reference 5.9e-3 / 8.7e-3 unchanged; 1e-4 / 1e-6
+    (1084 Newton) raised it to 8.9e-3 at t = 0.004; snes_stol 1e-6 instead saved 1 % (README,
+    issue 13). The residual is an integral against the test functions: on a box of h^2 cells its
+    norm for the same defect is far smaller than on the interval's h, and cavity-2d sets 1e-3."""
+    return {"snes_rtol": max(1e-9, 1e-2 * rtol), "snes_atol": max(1e-10, atol_ratio * atol)}
 
 
 def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
@@ -96,7 +98,7 @@ def make_ts(problem, x: PETSc.Vec, t0: float, dt: float) -> PETSc.TS:
         # (100 x 100 quads, 2 fields: 3.6 s per factorisation against 0.25 s with MUMPS), and so
         # does the frame of the means' dense rows in 1D (400 Q3 cells: 20 s against MUMPS' 0.04 s)
         options.update({"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "rcm"})
-    options.update(newton_tolerances(s["rtol"], s["atol"]))
+    options.update(newton_tolerances(s["rtol"], s["atol"], s["newton_atol_ratio"]))
     options["ts_adapt_dt_min"] = s["dt_min"]
     if s["dt_max"] > 0:
         options["ts_adapt_dt_max"] = s["dt_max"]
