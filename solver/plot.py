@@ -192,7 +192,7 @@ def cavity_size_study(study_dir: Path) -> Path:
 
 
 def _when(members, key: str) -> str:
-    """'t = T' if every member's `key` time is the same T, else 'each D's window end'."""
+    """'t = T' if every member's `key` time is the same T, else "each member's end"."""
     ts = {round(float(m[key]), 12) for m in members if m.get(key) not in (None, "")}
     return f"t = {ts.pop():g}" if len(ts) == 1 else "each member's end"
 
@@ -246,7 +246,7 @@ def coarsening(outdir: Path, curves, dim: int) -> Path | None:
     output time). None: no rows."""
     if not curves:
         return None
-    label = "mean width" if dim == 1 else "mean area"
+    label = {1: "mean width", 2: "mean area", 3: "mean volume"}[dim]
     Ds = sorted({r["D"] for r in curves})
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
     for i, D in enumerate(Ds):
