@@ -310,13 +310,14 @@ MEMBER_COLUMNS = ("D", "seed", "status", "steps", "rejected", "wall_time", "form
                   "circularity", "spanning", "packing_phi_s")
 
 
-def member_record(D: float, row: dict, dim: int) -> dict:
+def member_record(D: float, row: dict, dim: int, summary: dict | None = None) -> dict:
     """One member of the cavity-size study from its record: the cavities at formation (the first
     output with one), at their most (the first output with the largest count) and at the end. The
     nearest-neighbour spacing only where two or more cavities have centroids (a single cavity's
     is the box length, the distance to its own periodic image: not a spacing of cavities), the
-    shape where one has; None where a value does not exist."""
-    s = records.read_summary(Path(row["output"])) or {}
+    shape where one has; None where a value does not exist. summary: the member's summary.json
+    if already read."""
+    s = summary if summary is not None else records.read_summary(Path(row["output"])) or {}
     ms = s.get("metrics") or []
     size_key, factor = _size_keys(dim)
     formed = next((m for m in ms if m.get("cavities", 0) > 0), None)
@@ -454,6 +455,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     box = [hi - lo for lo, hi in meshes.axes(base.mesh)]
     size_key, factor = _size_keys(dim)
     table, records_all = [], []
+    summaries = {r["member"]: records.read_summary(Path(r["output"])) or {} for r in rows}
     for D in D_list:
         done = [r for r in rows if r["member"].startswith(f"D={D:g}/") and r["status"] == "completed"]
         ms = [r["metrics"] for r in done]
@@ -477,7 +479,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         row["formation_cavities_mean"] = _stats(formed, "cavities")[0]
         for key, (metric, f) in sizes.items():
             row[f"formation_{key}_mean"], row[f"formation_{key}_std"] = _stats(formed, metric, f)
-        mine = [member_record(D, r, dim) for r in rows if r["member"].startswith(f"D={D:g}/")]
+        mine = [member_record(D, r, dim, summaries[r["member"]]) for r in rows if r["member"].startswith(f"D={D:g}/")]
         records_all.extend(mine)
         per = [m for m in mine if m["status"] == "completed"]
         row["most_cavities_mean"], row["most_cavities_std"], _ = _mean_std(m["most_cavities"] for m in per)
@@ -514,9 +516,9 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         "table": table, "members": rows, "member_records": records_all}, indent=1))
     from solver import plot
     png = plot.cavity_size(outdir, table, dim, box, records_all)
-    curves = coarsening_curves({D: [(records.read_summary(Path(r["output"])) or {}).get("metrics") or []
-                                    for r in rows if r["member"].startswith(f"D={D:g}/")
-                                    and r["status"] == "completed"] for D in D_list}, dim)
+    curves = coarsening_curves({D: [summaries[r["member"]].get("metrics") or [] for r in rows
+                                    if r["member"].startswith(f"D={D:g}/") and r["status"] == "completed"]
+                                for D in D_list}, dim)
     with open(outdir / "cavity_coarsening.csv", "w", newline="") as f:
         wtr = csv.DictWriter(f, fieldnames=COARSENING_COLUMNS)
         wtr.writeheader()
