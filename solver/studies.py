@@ -298,6 +298,21 @@ def _stats(ms, key: str, factor: float = 1.0, only_with_cavities: bool = True) -
     return (float(v.mean()), float(v.std())) if v.size else (0.0, 0.0)
 
 
+def table_line(t: dict, dim: int) -> str:
+    """One D's line of the printed table: "none" where no member has a cavity with a centroid
+    (every cavity a band spanning the box), where the csv's WHOLE_ONLY columns hold 0.0."""
+    none = t.get("centred_members", 1) == 0
+    spacing = f"{'none':>16s}" if none else f"{t['spacing_mean'] / 2:7.4f} ± {t['spacing_std'] / 2:6.4f}"
+    line = (f"{t['D']:5g} {t['members']:4d} {t['cavities_mean']:6.2f} ± {t['cavities_std']:5.2f} "
+            f"{t['width_mean']:7.4f} ± {t['width_std']:6.4f} {spacing} {t['lsa_pi_over_kstar']:8.4f} "
+            f"{t['most_cavities_mean']:5.2f} {t['neighbours_mean'] / 2:7.4f} ± {t['neighbours_std'] / 2:6.4f} "
+            f"({t['neighbours_members']:2d})")
+    if dim > 1:
+        line += f"  {'none':>6s}  {'none':>5s}  {'none':>7s}" if none else \
+            f"  {t['aspect_mean']:6.3f}  {t['circularity_mean']:5.3f}  {t['thickness_mean']:7.4f}"
+    return line
+
+
 def _centred(m: dict) -> int:
     """The cavities of the metrics m that have a centroid (in 2D/3D: not spanning the box)."""
     return m.get("cavities", 0) - m.get("cavity_spanning", 0)
@@ -473,6 +488,8 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
             for key in ("aspect", "circularity", "thickness"):
                 row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, f"cavity_{key}_mean")
             row["spanning_mean"] = _stats(ms, "cavity_spanning", only_with_cavities=False)[0]
+        # the members the WHOLE_ONLY columns average over (0: those columns' 0.0 is no value)
+        row["centred_members"] = sum(1 for m in ms if _centred(m) > 0)
         formed = [m for m in formed if m]
         row["formed"] = len(formed)
         row["formation_t_mean"], row["formation_t_std"] = _stats(formed, "t")
@@ -531,11 +548,6 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         print(f"{'D':>5s} {'n':>4s} {'cavities':>14s} {'width':>16s} {'spacing/2':>16s} {'pi/k*':>8s}"
               f" {'most':>5s} {'neighbours/2':>20s}" + ("  aspect  circ.  thickness" if dim > 1 else ""))
         for t in table:
-            print(f"{t['D']:5g} {t['members']:4d} {t['cavities_mean']:6.2f} ± {t['cavities_std']:5.2f} "
-                  f"{t['width_mean']:7.4f} ± {t['width_std']:6.4f} {t['spacing_mean'] / 2:7.4f} ± "
-                  f"{t['spacing_std'] / 2:6.4f} {t['lsa_pi_over_kstar']:8.4f} {t['most_cavities_mean']:5.2f} "
-                  f"{t['neighbours_mean'] / 2:7.4f} ± {t['neighbours_std'] / 2:6.4f} ({t['neighbours_members']:2d})"
-                  + (f"  {t['aspect_mean']:6.3f}  {t['circularity_mean']:5.3f}  {t['thickness_mean']:7.4f}"
-                     if dim > 1 else ""))
+            print(table_line(t, dim))
         print(f"{outdir / 'cavity_size.csv'}\n{png}")
     return code

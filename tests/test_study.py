@@ -227,6 +227,23 @@ def test_a_spanning_band_is_not_averaged_as_zero():
     assert _stats([band], "cavity_aspect_mean") == (0.0, 0.0)
 
 
+def test_the_printed_table_says_none_where_every_cavity_is_a_band():
+    """The printed line of a D whose members all end in a band spanning the box shows "none" for
+    the spacing and shape columns, not the csv's 0.0 of no value (D = 1.5 at t = 1 printed
+    "0.000 0.000 0.0000", session 32); a D with one pocket prints its numbers."""
+    from solver.studies import table_line
+    row = {"D": 1.5, "members": 10, "cavities_mean": 1.0, "cavities_std": 0.0, "width_mean": 0.0557,
+           "width_std": 0.0002, "spacing_mean": 0.0, "spacing_std": 0.0, "lsa_pi_over_kstar": 0.0702,
+           "most_cavities_mean": 1.0, "neighbours_mean": float("nan"), "neighbours_std": float("nan"),
+           "neighbours_members": 0, "aspect_mean": 0.0, "circularity_mean": 0.0, "thickness_mean": 0.0,
+           "centred_members": 0}
+    bands = table_line(row, 2).split()
+    assert bands.count("none") == 4 and "0.000" not in bands, bands
+    pocket = table_line({**row, "centred_members": 1, "aspect_mean": 2.18, "circularity_mean": 0.99,
+                         "thickness_mean": 0.03, "spacing_mean": 0.125}, 2).split()
+    assert "none" not in pocket and "2.180" in pocket and "0.0625" in pocket, pocket
+
+
 def test_the_table_tells_failed_from_unfinished():
     """A member that failed on its own counts as failed; one interrupted (a re-run continues it),
     stopped at max_steps, left running by kill -9, or never reached (the study stops at the
