@@ -172,7 +172,7 @@ class Checkpoints:
         ex = state.extra
         meta = {"t": state.t, "dt": state.dt, "segment": self.segment, "scene": self.scene.as_dict(),
                 "counts": {**state.counts(), "bound_rejections": ex.get("bound_rejections", 0)},
-                "start_totals": ex["start_totals"], "ranks": state.comm.size,
+                "start_totals": ex["start_totals"], "ranks": state.comm.size, "dt_cap": ex.get("dt_cap"),
                 "records": {"free_energy": ex.get("free_energy", []), "metrics": ex.get("metrics", []),
                             "bounds_min": ex.get("bounds_min", {}), "segments": ex.get("segments", [])}}
         try:

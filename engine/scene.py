@@ -111,6 +111,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                "linear": (str, "direct", None), "jacobian": (str, "fresh", None),
                "refresh_its": (int, 8, _gt(0)), "project_bounds": (bool, True, None),
                "newton_atol_ratio": (float, 1e-4, _gt(0)),
+               "fail_cap": (float, 0.0, (lambda v: 0 <= v < 1, "in [0, 1) (0: off)")),
+               "fail_cap_growth": (float, 1.2, (lambda v: v > 1, "greater than 1")),
                "pin_at": (list, [], None), "frame": (str, "pin", None),
                "petsc": (dict, {}, None)},
     "checkpoint": {"every_steps": (int, 500, _ge(0)), "every_seconds": (float, 300.0, _ge(0)),

@@ -261,6 +261,48 @@ class FactorReuse:
             self.want = True
 
 
+class FailureCap:
+    """A loop hook that remembers where Newton failed (solver.fail_cap; 0: off). TS' adaptor
+    knows only the time error: after a solve fails at dt_f and its retry at dt_f/4 converges,
+    the error estimate lets the step grow back to dt_f within two steps, where Newton fails
+    again (cavity-2d D = 5 as its cavities coarsen: 14 of 16 failed solves in one such cycle,
+    half the Newton iterations). So after a failed solve at dt_f the next steps are held
+    below fail_cap * dt_f; the cap rises by solver.fail_cap_growth for each accepted step whose
+    solve converged in at most half of snes_max_it iterations, so that it lifts once the solves
+    are easy (the basic adaptor's own step is never raised). The cap is kept in the
+    checkpoint (state.extra["dt_cap"]); steps it shortened are counted (capped_steps)."""
+
+    def __init__(self, problem, ts, shrink: float, growth: float):
+        self.problem, self.ts, self.shrink, self.growth = problem, ts, shrink, growth
+        self.failures, self.tried, self.cap = ts.getSNESFailures(), None, None
+        self.easy = max(1, ts.getSNES().getTolerances()[3] // 2)
+        problem.assemblies.setdefault("capped_steps", 0)
+        ts.getSNES().setMonitor(self._monitor)
+        problem._keep.append(self)
+
+    def _monitor(self, snes, its, fnorm) -> None:
+        if its != 0:
+            return
+        failures = self.ts.getSNESFailures()                 # the solve before this one failed
+        if failures > self.failures and self.tried is not None:
+            cap = self.shrink * self.tried
+            self.cap = cap if self.cap is None else min(self.cap, cap)
+        self.failures, self.tried = failures, self.ts.getTimeStep()
+
+    def start(self, state):
+        self.cap = state.extra.get("dt_cap")
+
+    def accepted(self, state):
+        if self.cap is None:
+            return
+        if self.ts.getSNES().getIterationNumber() <= self.easy:
+            self.cap *= self.growth
+        if self.ts.getTimeStep() > self.cap:
+            self.ts.setTimeStep(self.cap)
+            self.problem.assemblies["capped_steps"] += 1
+        state.extra["dt_cap"] = self.cap
+
+
 class NewtonWitness:
     """Where the last failed Newton solve stopped: its iterations, |F| and the largest entry of
     its last residual (field, node). Keeps a copy of the latest residual (one vector copy per

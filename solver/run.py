@@ -162,6 +162,7 @@ def _start_from(scene, ckpt_path, outdir, comm, progress):
              "metrics": [m for m in rec.get("metrics", prev.get("metrics", [])) if m["t"] <= t],
              "bounds_min": dict(rec.get("bounds_min", prev.get("bounds_min", {}))),
              "bound_rejections": meta["counts"].get("bound_rejections", 0), "last_checkpoint": str(ckpt),
+             "dt_cap": meta.get("dt_cap"),
              "fields_files": _earlier_fields(ckpt, outdir, segment, prev, comm),
              "segments": [g for g in rec.get("segments", []) if g["segment"] < segment] +
                          [{"segment": segment, "t": t, "step": step, "ranks": comm.size, "changed": changed,
@@ -208,6 +209,8 @@ def _run(scene, outdir, restart, quiet, comm, wall0) -> int:
         guards.Bounds(BOUND_RETRIES),
         guards.DtFloor(scene.solver["dt_min"], FLOOR_STEPS),
         guards.Crawl(scene.solver["crawl_ratio"], CRAWL_STEPS, CRAWL_WINDOW, scene.output_times()),
+        *([stepping.FailureCap(problem, ts, scene.solver["fail_cap"], scene.solver["fail_cap_growth"])]
+          if scene.solver["fail_cap"] > 0 else []),
         recorders.Monitor(),
         recorders.EnergyLog(outdir / "free_energy.csv"),
         recorders.Outputs(writer, scene.output_times(), summary, fresh=fresh),
