@@ -12,7 +12,8 @@ command line, e.g. -ts_bdf_order 3 -snes_monitor):
 solver.jacobian = "modified-newton", "reuse-lu" or "matrix-free" keeps the LU factorisation
 across iterations and steps while Newton (or GMRES) converges well (FactorReuse).
 A step whose Newton solve fails (or meets a NaN) is rejected and retried with
-a smaller step; it is never accepted.
+a smaller step; it is never accepted. solver.fail_cap holds the steps after it below the one
+that failed (FailureCap, a loop hook).
 """
 from __future__ import annotations
 
