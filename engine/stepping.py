@@ -266,8 +266,9 @@ class FailureCap:
     """A loop hook that remembers where Newton failed (solver.fail_cap; 0: off). TS' adaptor
     knows only the time error: after a solve fails at dt_f and its retry at dt_f/4 converges,
     the error estimate lets the step grow back to dt_f within two steps, where Newton fails
-    again (cavity-2d D = 5 as its cavities coarsen: 14 of 16 failed solves in one such cycle,
-    half the Newton iterations). So after a failed solve at dt_f the next steps are held
+    again (cavity-2d D = 5 as its cavities coarsen: 16 failed solves in 45 steps, half the
+    Newton iterations; the cap saves 31 % there, nothing over a whole run to t = 1: README,
+    "Solver settings"). So after a failed solve at dt_f the next steps are held
     below fail_cap * dt_f; the cap rises by solver.fail_cap_growth for each accepted step whose
     solve converged in at most half of snes_max_it iterations, so that it lifts once the solves
     are easy (the basic adaptor's own step is never raised). The cap is kept in the
