@@ -300,13 +300,16 @@ def _stats(ms, key: str, factor: float = 1.0, only_with_cavities: bool = True) -
 
 def table_line(t: dict, dim: int) -> str:
     """One D's line of the printed table: "none" where no member has a cavity with a centroid
-    (every cavity a band spanning the box), where the csv's WHOLE_ONLY columns hold 0.0."""
+    (every cavity a band spanning the box), where the csv's WHOLE_ONLY columns hold 0.0, and
+    for the neighbours' spacing where no member has two (the csv's nan)."""
     none = t.get("centred_members", 1) == 0
     spacing = f"{'none':>16s}" if none else f"{t['spacing_mean'] / 2:7.4f} ± {t['spacing_std'] / 2:6.4f}"
+    # the neighbours' spacing: over the members with two or more centred cavities (none: nan)
+    neighbours = f"{'none':>16s}" if not t["neighbours_members"] else \
+        f"{t['neighbours_mean'] / 2:7.4f} ± {t['neighbours_std'] / 2:6.4f}"
     line = (f"{t['D']:5g} {t['members']:4d} {t['cavities_mean']:6.2f} ± {t['cavities_std']:5.2f} "
             f"{t['width_mean']:7.4f} ± {t['width_std']:6.4f} {spacing} {t['lsa_pi_over_kstar']:8.4f} "
-            f"{t['most_cavities_mean']:5.2f} {t['neighbours_mean'] / 2:7.4f} ± {t['neighbours_std'] / 2:6.4f} "
-            f"({t['neighbours_members']:2d})")
+            f"{t['most_cavities_mean']:5.2f} {neighbours} ({t['neighbours_members']:2d})")
     if dim > 1:
         line += f"  {'none':>6s}  {'none':>5s}  {'none':>7s}" if none else \
             f"  {t['aspect_mean']:6.3f}  {t['circularity_mean']:5.3f}  {t['thickness_mean']:7.4f}"

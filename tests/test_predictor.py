@@ -1,7 +1,8 @@
 """The admissible predictor (engine.stepping.admissible_predictor): a Newton start outside the
 domain of the logarithms is pulled back along the segment toward the last accepted state, to
-the farthest admissible point of the halving sequence; an admissible start is left alone.
-Checked against states set by hand (the segment and its admissible part known exactly)."""
+the farthest admissible point of the halving sequence; an admissible start is left alone. The
+admissible step (engine.stepping.admissible_step, the Newton pre-check) shortens a step the
+same way. Checked against states set by hand (the segment and its admissible part known exactly)."""
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -59,3 +60,24 @@ def test_admissible_start_is_kept(problem):
     stepping.admissible_predictor(problem, _TS(x_n))(None, x)
     assert np.array_equal(x.getArray(), x0.getArray())
     assert problem.assemblies["predictor_cuts"] == before
+
+
+def test_inadmissible_newton_step_is_shortened(problem):
+    """The pre-check y -> lam y (the iterate x - lam y): phi_l = 0.225 - lam 0.6 g(x) is
+    admissible for lam < 0.375, so lam = 0.25; a step that stays admissible is left alone.
+    Each shortened step is counted."""
+    x = _state(problem, 0.275)
+    bad = _state(problem, lambda x: 0.275 + 0.6 * np.exp(-((x[0] - 0.4) / 0.05) ** 2))
+    y = x - bad                                       # x - y = bad: phi_l < 0 near x = 0.4
+    y0 = y.copy()
+    check = stepping.admissible_step(problem)
+    before = problem.assemblies["precheck_cuts"]
+    check(x, y)
+    assert np.allclose(y.getArray(), 0.25 * y0.getArray(), atol=1e-14)
+    assert problem.assemblies["precheck_cuts"] == before + 1
+    small = _state(problem, lambda x: 0.275 + 0.1 * np.sin(2 * np.pi * x[0]))
+    y = x - small
+    y0 = y.copy()
+    check(x, y)
+    assert np.array_equal(y.getArray(), y0.getArray())
+    assert problem.assemblies["precheck_cuts"] == before + 1

@@ -230,7 +230,8 @@ def test_a_spanning_band_is_not_averaged_as_zero():
 def test_the_printed_table_says_none_where_every_cavity_is_a_band():
     """The printed line of a D whose members all end in a band spanning the box shows "none" for
     the spacing and shape columns, not the csv's 0.0 of no value (D = 1.5 at t = 1 printed
-    "0.000 0.000 0.0000", session 32); a D with one pocket prints its numbers."""
+    "0.000 0.000 0.0000", session 32), and for the neighbours' spacing where no member has two
+    cavities ("nan ± nan", session 34); a D with one pocket prints its shape, two its spacing."""
     from solver.studies import table_line
     row = {"D": 1.5, "members": 10, "cavities_mean": 1.0, "cavities_std": 0.0, "width_mean": 0.0557,
            "width_std": 0.0002, "spacing_mean": 0.0, "spacing_std": 0.0, "lsa_pi_over_kstar": 0.0702,
@@ -238,10 +239,14 @@ def test_the_printed_table_says_none_where_every_cavity_is_a_band():
            "neighbours_members": 0, "aspect_mean": 0.0, "circularity_mean": 0.0, "thickness_mean": 0.0,
            "centred_members": 0}
     bands = table_line(row, 2).split()
-    assert bands.count("none") == 4 and "0.000" not in bands, bands
+    assert bands.count("none") == 5 and "0.000" not in bands and "nan" not in bands, bands
     pocket = table_line({**row, "centred_members": 1, "aspect_mean": 2.18, "circularity_mean": 0.99,
                          "thickness_mean": 0.03, "spacing_mean": 0.125}, 2).split()
-    assert "none" not in pocket and "2.180" in pocket and "0.0625" in pocket, pocket
+    assert pocket.count("none") == 1 and "2.180" in pocket and "0.0625" in pocket, pocket
+    pair = table_line({**row, "centred_members": 2, "aspect_mean": 1.6, "circularity_mean": 0.96,
+                       "thickness_mean": 0.02, "spacing_mean": 0.06, "neighbours_mean": 0.0615,
+                       "neighbours_std": 0.01, "neighbours_members": 2}, 2).split()
+    assert "none" not in pair and "0.0307" in pair, pair
 
 
 def test_the_table_tells_failed_from_unfinished():

@@ -449,7 +449,9 @@ def test_box_3d_conserves_and_descends(tmp_path):
     skeleton moves. Measured (to 1e-4): 27 steps, gas 6e-16, solid 5.7e-11; 1.2 s per Jacobian
     (64 cells: the 3D kernel costs ~18 ms per Q2 cell)."""
     from engine import fields
-    run_cli("run", *BOX3D, "--output", str(tmp_path / "box3d"))
+    # the run itself takes seconds; compiling the 3D forms into an empty JIT cache (a new
+    # machine) took more than the default 600 s beside two other runs (session 34)
+    run_cli("run", *BOX3D, "--output", str(tmp_path / "box3d"), timeout=3600)
     s = summary(tmp_path / "box3d")
     assert s["status"] == "completed", s["reason"]
     for k in ("gas", "solid"):
