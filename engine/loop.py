@@ -74,7 +74,8 @@ class RunState:
             out[f"{k}_assemblies"] = done[k] + self.base.get(f"{k}_assemblies", 0)
         # a factorisation per Jacobian, unless solver.jacobian keeps them (stepping.FactorReuse)
         out["factorisations"] = done.get("factorisations", done["jacobian"]) + self.base.get("factorisations", 0)
-X
+        # stepping.admissible_predictor and admissible_step; the output re-solves' LU
+        # (problem.KeptFactor); stepping.FailureCap
         for k in ("predictor_cuts", "precheck_cuts", "algebraic_factorisations", "capped_steps"):
             if k in done:
                 out[k] = done[k] + self.base.get(k, 0)
