@@ -102,7 +102,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
              "first_output": (float, 1e-5, _gt(0)), "output_times": (list, [], None),
              "steady_tol": (float, 0.0, _ge(0)), "stop_when": (str, "", None),
              "stop_after": (float, 0.0, _ge(0)), "output_every": (float, 0.0, _ge(0)),
-             "output_from": (float, 0.0, _ge(0))},
+             "output_from": (float, 0.0, _ge(0)), "output_until": (float, 0.0, _ge(0))},
     "solver": {"ts_type": (str, "bdf", None), "order": (int, 2, _open(0, 7)),
                "rtol": (float, 1e-3, _gt(0)), "atol": (float, 1e-4, _gt(0)),
                "dt0": (float, 1e-7, _gt(0)), "dt_min": (float, 1e-14, _gt(0)),
@@ -149,29 +149,7 @@ class Scene:
     boundary: dict = field(default_factory=dict)   # face -> {role: kind, value: number}, resolved
 
     def output_times(self) -> list[float]:
-        t = self.time
-        if t["output_times"] or t["output_every"]:   # times past t_end are dropped, t_end is always written
-            times = sorted({float(x) for x in [*t["output_times"], *self._every()] if x < t["t_end"]} | {t["t_end"]})
-            # one output for times that differ by round-off only (8e-5 + 40 x 2e-6 = 1.5999999999999999e-4
-            # beside t_end = 1.6e-4), the later one kept: t_end itself
-            return [a for a, b in zip(times, times[1:]) if b - a > 1e-12 * abs(b)] + [t["t_end"]]
-        n, t0, t1 = t["outputs"], t["t0"], t["t_end"]
-        if t["spacing"] == "linear" or n == 1:
-            return [t0 + (t1 - t0) * (i + 1) / n for i in range(n)]
-        a = max(t["first_output"], t0 + 1e-300)
-        if a >= t1:
-            return [t1]
-        return [a * (t1 / a) ** (i / (n - 1)) for i in range(n)]
-
-    def _every(self) -> list[float]:
-        """time.output_every: every that much from time.output_from (or t0) to t_end, the times
-        computed from the index (no accumulated round-off), t0 itself not written."""
-        t = self.time
-        if not t["output_every"]:
-            return []
-        start, every = max(t["output_from"], t["t0"]), t["output_every"]
-        n = math.floor((t["t_end"] - start) / every * (1 + 1e-12))
-        return [start + i * every for i in range(n + 1) if start + i * every > t["t0"]]
+        return output_schedule(self.time)
 
     def as_dict(self) -> dict:
         return {"name": self.name, "model": self.model, "description": self.description,
@@ -180,6 +158,52 @@ class Scene:
                 "solver": self.solver, "checkpoint": self.checkpoint, "metrics": self.metrics,
                 "source": self.source, "parameter_expressions": self.parameter_expressions,
                 "preset": self.preset, "presets": self.presets, "boundary": self.boundary}
+
+
+#: The time.* keys that only say when a run writes its outputs (output_schedule reads them).
+OUTPUT_KEYS = ("outputs", "spacing", "first_output", "output_times", "output_every", "output_from", "output_until")
+
+
+def output_schedule(t: dict) -> list[float]:
+    """The output times of a resolved time table: time.output_times joined with time.output_every's
+    window, or else time.outputs spaced by time.spacing; t_end is always the last."""
+    if t["output_times"] or t["output_every"]:   # times past t_end are dropped, t_end is always written
+        times = sorted({float(x) for x in [*t["output_times"], *_every(t)] if x < t["t_end"]} | {t["t_end"]})
+        # one output for times that differ by round-off only (8e-5 + 40 x 2e-6 = 1.5999999999999999e-4
+        # beside t_end = 1.6e-4), the later one kept: t_end itself
+        return [a for a, b in zip(times, times[1:]) if b - a > 1e-12 * abs(b)] + [t["t_end"]]
+    n, t0, t1 = t["outputs"], t["t0"], t["t_end"]
+    if t["spacing"] == "linear" or n == 1:
+        return [t0 + (t1 - t0) * (i + 1) / n for i in range(n)]
+    a = max(t["first_output"], t0 + 1e-300)
+    if a >= t1:
+        return [t1]
+    return [a * (t1 / a) ** (i / (n - 1)) for i in range(n)]
+
+
+def _every(t: dict) -> list[float]:
+    """time.output_every: every that much from time.output_from (or t0) to time.output_until (or
+    t_end), the times computed from the index (no accumulated round-off), t0 itself not written."""
+    if not t["output_every"]:
+        return []
+    start, every = max(t["output_from"], t["t0"]), t["output_every"]
+    n = math.floor((_until(t) - start) / every * (1 + 1e-12))
+    return [start + i * every for i in range(n + 1) if start + i * every > t["t0"]]
+
+
+def _until(t: dict) -> float:
+    """The end of time.output_every's window: time.output_until, or t_end (0, or past t_end)."""
+    u = t.get("output_until", 0.0)
+    return min(u, t["t_end"]) if u else t["t_end"]
+
+
+def same_outputs(a: dict, b: dict) -> bool:
+    """Whether two resolved time tables write their outputs at the same times (to round-off: a
+    window given as a list and the same window as time.output_every agree). Keys a stored table
+    predates count as their defaults."""
+    full = [{**{k: v[1] for k, v in SCHEMA["time"].items()}, **x} for x in (a, b)]
+    ta, tb = (output_schedule(x) for x in full)
+    return len(ta) == len(tb) and all(abs(x - y) <= 1e-12 * max(abs(x), abs(y)) for x, y in zip(ta, tb))
 
 
 def available() -> dict[str, Path]:
@@ -832,14 +856,18 @@ def _check_cross(s: dict, model) -> None:
         raise SceneError(f"time.stop_when = {time['stop_when']!r}: not a metric of model '{model.name}' "
                          f"(the run stops at the first output where it is > 0; its metrics: "
                          f"{', '.join(model.columns) or 'none'})")
-    if time["output_from"] and not time["output_every"]:
-        raise SceneError("time.output_from: the start of time.output_every's outputs, but time.output_every is not set")
+    for key, what in (("output_from", "start"), ("output_until", "end")):
+        if time[key] and not time["output_every"]:
+            raise SceneError(f"time.{key}: the {what} of time.output_every's outputs, but time.output_every is not set")
     if time["output_every"] and time["output_from"] >= time["t_end"]:
         raise SceneError(f"time.output_from = {time['output_from']!r}: no output of time.output_every before "
                          f"time.t_end = {time['t_end']!r}")
-    if time["output_every"] and (time["t_end"] - max(time["output_from"], time["t0"])) / time["output_every"] > MAX_OUTPUTS:
+    if time["output_until"] and time["output_until"] <= max(time["output_from"], time["t0"]):
+        raise SceneError(f"time.output_until = {time['output_until']!r}: the window of time.output_every ends "
+                         f"before it starts (time.output_from = {time['output_from']!r}, t0 = {time['t0']!r})")
+    if time["output_every"] and (_until(time) - max(time["output_from"], time["t0"])) / time["output_every"] > MAX_OUTPUTS:
         raise SceneError(f"time.output_every = {time['output_every']!r}: more than {MAX_OUTPUTS:,} outputs "
-                         f"from {max(time['output_from'], time['t0'])!r} to time.t_end = {time['t_end']!r}")
+                         f"from {max(time['output_from'], time['t0'])!r} to {_until(time)!r}")
     for x in time["output_times"]:
         if not isinstance(x, (int, float)) or isinstance(x, bool) or not x > time["t0"]:
             raise SceneError(f"time.output_times: {x!r} is not a time after t0 = {time['t0']}")

@@ -191,6 +191,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="cavity-size: run only these of the seeds 1..members (e.g. to share a study between "
                          "invocations into one --output; the same command without --seeds then keeps them "
                          "and tabulates all)")
+    st.add_argument("--completed-only", action="store_true",
+                    help="cavity-size: run no member; tabulate those that completed in --output (an ensemble "
+                         "still being computed, e.g. the copied docs/studies/cavity2d-t1)")
     st.add_argument("--continue-from", type=Path, metavar="STUDY_DIR",
                     help="cavity-size: continue each member of that earlier study (the same members) from its "
                          "last checkpoint, e.g. a study at formation taken on to t = 1 with --set time.t_end=1; "
@@ -340,10 +343,14 @@ def main(argv=None) -> int:
                 if args.continue_from is not None:
                     studies.check_continuation(members, args.continue_from, outdir)
                 studies.check_kept(members, outdir, args.keep_failed)
+                if args.completed_only:
+                    if args.continue_from is not None:
+                        raise scenes.SceneError("--completed-only runs no member: --continue-from would continue none")
+                    studies.completed_only(members, outdir)
             return checked_then(check_study, lambda: studies.cavity_size(
                 args.D, args.members, args.set, args.output, args.ranks_per_run, args.quiet,
                 scene_name=args.scene, keep_failed=args.keep_failed, set_at=args.set_at, seeds=args.seeds,
-                continue_from=args.continue_from))
+                continue_from=args.continue_from, completed=args.completed_only))
         def check_sweep():
             spec, members = studies.load_sweep(args.sweep, args.set)
             studies.check_kept(members, studies.sweep_outdir(spec, args.output))

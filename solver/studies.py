@@ -75,7 +75,8 @@ def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
     """Refuse (SceneError, before anything runs) to keep a member whose run in outdir was made with
     other settings than the member asked for now: run_members keeps a completed member (a failed
     one with keep_failed) unseen, so a changed --set would otherwise mix two ensembles in one
-    table. Keys a stored scene predates count as their defaults; the _unseen ones may differ.
+    table. Keys a stored scene predates count as their defaults; the _unseen ones may differ, and
+    so may the time.* keys of the outputs when they give the same output times.
     A kept member that other code computed (another source_sha256, or none) is named in a warning."""
     stale, other_code = [], []
     here = records.source_identity()["source_sha256"]
@@ -85,8 +86,11 @@ def check_kept(members, outdir: Path, keep_failed: bool = False) -> None:
             continue
         if (s.get("versions") or {}).get("source_sha256") != here:
             other_code.append(name)
-        fixed, free = scenes.restart_changes(s.get("scene_resolved") or {}, sc.as_dict())
+        stored = s.get("scene_resolved") or {}
+        fixed, free = scenes.restart_changes(stored, sc.as_dict())
         diff = {k: v for k, v in _real({**fixed, **free}).items() if not _unseen(k)}
+        if stored.get("time") and scenes.same_outputs(stored["time"], sc.time):   # the same times, however written
+            diff = {k: v for k, v in diff.items() if k.removeprefix("time.") not in scenes.OUTPUT_KEYS}
         if diff:
             k, (a, b) = next(iter(sorted(diff.items())))
             stale.append(f"{name} ({k}: {a!r} there, {b!r} now" + (f", and {len(diff) - 1} more" if len(diff) > 1 else "") + ")")
@@ -432,6 +436,16 @@ def cavity_size_members(D_list, n_members: int, overrides: list[str], scene_name
     return members
 
 
+def completed_only(members, outdir: Path) -> list:
+    """The members that completed in outdir (study --completed-only: a table of an ensemble still
+    being computed, from the members it has, running none); none is refused."""
+    done = [(name, sc) for name, sc in members
+            if (records.read_summary(Path(outdir) / name) or {}).get("status") == "completed"]
+    if not done:
+        raise scenes.SceneError(f"--completed-only: no member of the study has completed in {outdir}")
+    return done
+
+
 def tally(rows, names) -> tuple[int, int, int]:
     """(completed, failed, unfinished) of the members `names`, from run_members' rows: failed is a
     run that stopped on its own with an error (status failed, exit 1); unfinished one that was
@@ -446,7 +460,7 @@ def tally(rows, names) -> tuple[int, int, int]:
 
 def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | None, ranks_per_run: int,
                 quiet: bool, comm=MPI.COMM_WORLD, scene_name: str = "cavity", keep_failed: bool = False,
-                set_at=(), seeds=None, continue_from=None) -> int:
+                set_at=(), seeds=None, continue_from=None, completed=False) -> int:
     """Section "Characteristic Cavity Size": for each D an ensemble of seeded runs of the cavity
     scene `scene_name` (cavity, cavity-2d, cavity-3d); cavity count, width (in 2D/3D the
     equivalent diameter) and spacing (in 2D/3D the mean nearest-neighbour distance of the
@@ -457,12 +471,16 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
     tabulate only those; the same command without it then keeps them and tabulates all.
     continue_from: an earlier study's directory whose members are continued (run_members), e.g. a
     study at formation taken on to t = 1; the table's formation columns come from the record the
-    continued members carry over."""
+    continued members carry over. completed: run none, tabulate the members that completed in
+    outdir (completed_only)."""
     import numpy as np
 
     from engine import mesh as meshes
     outdir = cavity_size_outdir(scene_name, outdir)
     members = cavity_size_members(D_list, n_members, overrides, scene_name, set_at, seeds)
+    if completed:
+        members = completed_only(members, outdir)
+        D_list = [D for D in D_list if any(name.startswith(f"D={D:g}/") for name, _ in members)]
     rows = run_members(members, outdir, ranks_per_run, comm, quiet, keep_failed=keep_failed,
                        continue_from=continue_from)
     code = 0 if all(r["status"] == "completed" for r in rows) else 1

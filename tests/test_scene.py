@@ -90,7 +90,17 @@ def test_output_every_is_an_arithmetic_window():
     assert len(t) == 41 and t[-1] == 1.6e-4 and min(b - a for a, b in zip(t, t[1:])) > 1.9e-6
     s = scene.load("gas-liquid", ["time.t_end=1.0", "time.output_times=[0.5, 0.5000001]"])
     assert s.output_times() == [0.5, 0.5000001, 1.0]
+    # a window that ends before t_end: time.output_until, its last output included
+    s = scene.load("gas-liquid", ["time.t_end=1.0", "time.output_every=1e-5", "time.output_from=4e-4",
+                                  "time.output_until=1e-3", "time.output_times=[0.5]"])
+    t = s.output_times()
+    assert len(t) == 63 and t[59] == 4e-4 + 59 * 1e-5 and t[60] == 4e-4 + 60 * 1e-5 and t[-2:] == [0.5, 1.0]
+    s = scene.load("gas-liquid", ["time.t_end=1e-3", "time.output_every=1e-4", "time.output_until=5"])
+    assert len(s.output_times()) == 10                   # past t_end: the window ends at t_end
     for bad, key in ((["time.output_from=0.5"], "time.output_from"),              # a start without an interval
+                     (["time.output_until=0.5"], "time.output_until"),            # an end without an interval
+                     (["time.t_end=1", "time.output_every=0.1", "time.output_from=0.5", "time.output_until=0.5"],
+                      "time.output_until"),                                       # an end before the start
                      (["time.t_end=1", "time.output_every=1e-9"], "time.output_every"),   # 1e9 outputs
                      (["time.t_end=1", "time.output_every=0.1", "time.output_from=2"], "time.output_from"),
                      (["time.output_every=-1"], "time.output_every")):

@@ -177,6 +177,72 @@ def test_a_member_run_with_other_settings_is_not_kept(tmp_path):
     assert summary(out / "D=2" / "seed=001")["t_final"] == first["t_final"]      # nothing ran
 
 
+def test_a_window_written_either_way_keeps_its_members(tmp_path):
+    """A member kept across the change of how its outputs are written: the same output times as a
+    list (the t = 1 study of session 34) and as time.output_every from time.output_from until
+    time.output_until (the script since session 35) are one setting, and check_kept keeps the
+    member; a window of other times is refused, naming its key."""
+    from engine.scene import SceneError
+    from solver import studies
+    listed = "time.output_times=[" + ",".join("%.6g" % (4e-4 + k * 1e-5) for k in range(61)) + ",0.002,1]"
+    window = ["time.output_from=4e-4", "time.output_until=1e-3", "time.output_every=1e-5",
+              "time.output_times=[0.002,1]"]
+    old = studies.cavity_size_members([2.0], 1, ["time.t_end=1.0", listed], "cavity-2d")
+    name, sc = old[0]
+    member = tmp_path / name
+    member.mkdir(parents=True)
+    stored = sc.as_dict()
+    del stored["time"]["output_until"]                  # a scene stored before the key existed
+    (member / "summary.json").write_text(json.dumps({"status": "completed", "scene_resolved": stored,
+                                                     "versions": {}}))
+    for keys, ok in ((window, True), ([w.replace("1e-5", "2e-5") for w in window], False),
+                     ([w.replace("until=1e-3", "until=9e-4") for w in window], False)):
+        new = studies.cavity_size_members([2.0], 1, ["time.t_end=1.0"], "cavity-2d", [("2", k) for k in keys])
+        if ok:
+            studies.check_kept(new, tmp_path)
+        else:
+            with pytest.raises(SceneError, match="time.output_"):
+                studies.check_kept(new, tmp_path)
+
+
+def test_the_archived_t1_members_are_kept_and_tabulated_as_they_are(tmp_path):
+    """The t = 1 study's archive (docs/studies/cavity2d-t1, members of earlier sessions) copied into
+    an --output: run/studies/cavity-2d-t1 --completed-only keeps every member there (the scene
+    and script still ask for the settings they ran with), runs none, and tabulates their own
+    summaries: the table's count, packing and formation time per D are the members' numbers."""
+    import os
+    import shutil
+    import subprocess
+    from conftest import ROOT
+    archive = ROOT / "docs" / "studies" / "cavity2d-t1"
+    out = tmp_path / "t1"
+    shutil.copytree(archive, out)
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run([str(ROOT / "run" / "studies" / "cavity-2d-t1"), "--output", str(out), "--ranks", "1",
+                        "--completed-only", "--quiet"], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    made = {p.relative_to(out) for p in out.rglob("*")} - set(before)
+    assert all(len(m.parts) == 1 for m in made), f"a member ran: {sorted(made)}"     # only the tables
+    table = json.loads((out / "cavity_size.json").read_text())["table"]
+    stored = {}
+    for f in archive.glob("D=*/seed=*/summary.json"):
+        stored.setdefault(float(f.parent.parent.name[2:]), []).append(json.loads(f.read_text()))
+    assert sorted(row["D"] for row in table) == sorted(stored)
+    for row in table:
+        ms = stored[row["D"]]
+        assert row["members"] == len(ms) and row["failed"] == 0 and row["unfinished"] == 0
+        last = [m["metrics"][-1] for m in ms]
+        assert row["cavities_mean"] == pytest.approx(np.mean([m["cavities"] for m in last]))
+        assert row["packing_phi_s_mean"] == pytest.approx(np.mean([m["packing_phi_s"] for m in last]))
+        first = [next(x["t"] for x in m["metrics"] if x.get("cavities", 0) > 0) for m in ms]
+        assert row["formation_t_mean"] == pytest.approx(np.mean(first))
+    empty = run_cli("study", "cavity-size", "--scene", "cavity-2d", "--D", "2", "--members", "1",
+                    "--completed-only", "--output", str(tmp_path / "none"), check=False)
+    assert empty.returncode == 2 and "--completed-only" in empty.stderr, empty.stderr
+
+
 def test_each_member_records_its_own_peak_memory(tmp_path):
     """Members of a study run one after another in one process. summary.json's peak memory is
     the run's own: a process that held 800 MiB more before a small run (and gave it back) must
