@@ -320,6 +320,51 @@ def table_line(t: dict, dim: int) -> str:
     return line
 
 
+def _pm(mean: float, std: float, digits: int = 3) -> str:
+    """mean +- std for the markdown table ("none" for nan; the mean alone where std is 0, one member)."""
+    import math
+    if math.isnan(mean):
+        return "none"
+    return f"{mean:.{digits}g}" if std == 0 else f"{mean:.{digits}g} +- {std:.2g}"
+
+
+def markdown_table(table, dim: int, t_final: float) -> str:
+    """The table as markdown (cavity_size.md, what the README quotes): per D the members, the first
+    cavity, the most cavities and their nearest-neighbour spacing, then at t_final the count, in
+    2D/3D the bands spanning the box and the shape of the cavities with a centroid, the size, the
+    packing and the LSA's fastest-growing wavelength."""
+    head = ["D", "members", "first cavity at t", "most cavities", "their nearest-neighbour spacing",
+            f"at t = {t_final:g}: cavities"]
+    if dim > 1:
+        head += ["bands spanning the box"]
+    head += ["equivalent diameter" if dim > 1 else "width"]
+    if dim > 1:
+        head += ["aspect", "circularity"]
+    head += ["packing phi_s", "2 pi/k* (LSA, plane)" if dim > 1 else "2 pi/k* (LSA)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for t in table:
+        n = t["members"]
+        lost = ", ".join(f"{t[k]} {k}" for k in ("failed", "unfinished") if t.get(k))
+        nb = "none (one per box)" if not t["most_neighbours_members"] else \
+            f"{_pm(t['most_neighbours_mean'], t['most_neighbours_std'])} ({t['most_neighbours_members']} with two or more)"
+        cells = [f"{t['D']:g}", f"{n}" + (f" ({lost})" if lost else ""),
+                 _pm(t["formation_t_mean"], t["formation_t_std"]) if t["formed"] else "none",
+                 _pm(t["most_cavities_mean"], t["most_cavities_std"]), nb,
+                 _pm(t["cavities_mean"], t["cavities_std"])]
+        if dim > 1:
+            cells += [f"{round(t['spanning_mean'] * n)} of {n}"]
+        cells += [_pm(t["width_mean"], t["width_std"])]
+        if dim > 1:
+            centred = t["centred_members"]
+            cells += ["none (all bands)", "none"] if not centred else \
+                [f"{_pm(t['aspect_mean'], t['aspect_std'])} ({centred} with a pocket)",
+                 _pm(t["circularity_mean"], t["circularity_std"])]
+        cells += [f"{t['packing_phi_s_mean']:.4f}" + (f" +- {t['packing_phi_s_std']:.4f}" if n > 1 else ""),
+                  f"{t['lsa_wavelength']:.3g}" if t["lsa_wavelength"] else "stable"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _centred(m: dict) -> int:
     """The cavities of the metrics m that have a centroid (in 2D/3D: not spanning the box)."""
     return m.get("cavities", 0) - m.get("cavity_spanning", 0)
@@ -534,6 +579,7 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
         wtr = csv.DictWriter(f, fieldnames=list(table[0]))
         wtr.writeheader()
         wtr.writerows(table)
+    (outdir / "cavity_size.md").write_text(markdown_table(table, dim, base.time["t_end"]))
     with open(outdir / "cavity_members.csv", "w", newline="") as f:
         wtr = csv.DictWriter(f, fieldnames=MEMBER_COLUMNS)
         wtr.writeheader()

@@ -238,6 +238,22 @@ def test_the_archived_t1_members_are_kept_and_tabulated_as_they_are(tmp_path):
         assert row["packing_phi_s_mean"] == pytest.approx(np.mean([m["packing_phi_s"] for m in last]))
         first = [next(x["t"] for x in m["metrics"] if x.get("cavities", 0) > 0) for m in ms]
         assert row["formation_t_mean"] == pytest.approx(np.mean(first))
+    # cavity_size.md, the table the README quotes: a line per D with its members' own numbers
+    md = (out / "cavity_size.md").read_text().splitlines()
+    cells = {float(line.split("|")[1]): [c.strip() for c in line.split("|")[1:-1]] for line in md[2:]}
+    assert sorted(cells) == sorted(stored) and len(md) == 2 + len(stored)
+    head = [c.strip() for c in md[0].split("|")[1:-1]]
+    for D, ms in stored.items():
+        row = dict(zip(head, cells[D]))
+        last = [m["metrics"][-1] for m in ms]
+        assert row["members"] == str(len(ms))
+        assert row["packing phi_s"].split(" +- ")[0] == f"{np.mean([m['packing_phi_s'] for m in last]):.4f}"
+        bands = sum(m.get("cavity_spanning", 0) > 0 for m in last)
+        assert row["bands spanning the box"] == f"{bands} of {len(ms)}"
+    # and the README's t = 1 table is this one: a member added to the archive is added there too
+    readme = {line.strip() for line in (ROOT / "README.md").read_text().splitlines()}
+    stale = [line for line in md if line.strip() not in readme]
+    assert not stale, f"README.md's t = 1 table is not the archive's (cavity_size.md): {stale}"
     empty = run_cli("study", "cavity-size", "--scene", "cavity-2d", "--D", "2", "--members", "1",
                     "--completed-only", "--output", str(tmp_path / "none"), check=False)
     assert empty.returncode == 2 and "--completed-only" in empty.stderr, empty.stderr
@@ -313,6 +329,30 @@ def test_the_printed_table_says_none_where_every_cavity_is_a_band():
                        "thickness_mean": 0.02, "spacing_mean": 0.06, "neighbours_mean": 0.0615,
                        "neighbours_std": 0.01, "neighbours_members": 2}, 2).split()
     assert "none" not in pair and "0.0307" in pair, pair
+
+
+def test_the_markdown_table_counts_bands_and_pockets():
+    """cavity_size.md (the README's t = 1 table): of ten members, seven bands spanning the box and
+    three pockets say "7 of 10" and the pockets' aspect over those three; members lost are named
+    beside the count; a D of bands only says "none" for the shape, not the csv's 0.0."""
+    from solver.studies import markdown_table
+    row = {"D": 5.0, "members": 10, "failed": 1, "unfinished": 0, "formed": 10,
+           "formation_t_mean": 1.09e-4, "formation_t_std": 8.4e-6, "most_cavities_mean": 3.1,
+           "most_cavities_std": 0.7, "most_neighbours_mean": 0.0615, "most_neighbours_std": 0.0101,
+           "most_neighbours_members": 10, "cavities_mean": 1.3, "cavities_std": 0.46,
+           "spanning_mean": 0.7, "width_mean": 0.0595, "width_std": 0.002, "centred_members": 3,
+           "aspect_mean": 3.2, "aspect_std": 0.1, "circularity_mean": 0.97, "circularity_std": 0.01,
+           "packing_phi_s_mean": 0.71071, "packing_phi_s_std": 0.00012, "lsa_wavelength": 0.0658}
+    md = markdown_table([row, {**row, "D": 2.0, "spanning_mean": 1.0, "centred_members": 0, "failed": 0,
+                               "aspect_mean": 0.0, "aspect_std": 0.0}], 2, 1.0).splitlines()
+    head = [c.strip() for c in md[0].split("|")[1:-1]]
+    five, two = (dict(zip(head, [c.strip() for c in line.split("|")[1:-1]])) for line in md[2:])
+    assert head[5] == "at t = 1: cavities" and len(md) == 4
+    assert five["members"] == "10 (1 failed)" and two["members"] == "10"
+    assert five["bands spanning the box"] == "7 of 10" and two["bands spanning the box"] == "10 of 10"
+    assert five["aspect"] == "3.2 +- 0.1 (3 with a pocket)" and two["aspect"] == "none (all bands)"
+    assert five["packing phi_s"] == "0.7107 +- 0.0001" and five["first cavity at t"] == "0.000109 +- 8.4e-06"
+    assert five["their nearest-neighbour spacing"] == "0.0615 +- 0.01 (10 with two or more)"
 
 
 def test_the_table_tells_failed_from_unfinished():
