@@ -238,6 +238,48 @@ def region_shapes(snap: Snapshot, regs) -> list[dict]:
     return out
 
 
+def layer_width(snap: Snapshot, name: str, threshold: float, nodes, wraps) -> float:
+    """Width of a layer where snap.values[name] < threshold: a region (nodes, as regions() gives
+    it) that winds around the periodic box along every axis but one (wraps: region_shapes'), a
+    band in 2D, a slab in 3D. On every grid line along the remaining axis, the length of the
+    region's runs of nodes, each run's two ends moved out to where the linear interpolant between
+    its end node and the next (at or above threshold) crosses threshold; the mean over the lines.
+    The band's width for a band along a grid axis, free of the node count's steps of one node
+    spacing (the area's); NaN for any other region (a pocket, a region winding along every axis)."""
+    dim = snap.dim
+    if dim < 2 or sum(bool(w) for w in wraps) != dim - 1:
+        return float("nan")
+    b = next(a for a in range(dim) if not wraps[a])          # the axis across the layer
+    h = grid_spacing(snap)
+    scale = max(hi - lo for lo, hi in snap.domain)
+    idx = []
+    for a, ((lo, hi), per) in enumerate(zip(snap.domain, snap.periodic)):
+        v = _into_period(snap.x[:, a], lo, hi, scale) if per else snap.x[:, a]
+        idx.append(np.round((v - lo) / h[a]).astype(np.int64))
+    shape = [int(i.max()) + 1 for i in idx]
+    field = np.full(shape, np.nan)
+    field[tuple(idx)] = snap.values[name]
+    inside = np.zeros(shape, dtype=bool)
+    inside[tuple(i[np.asarray(nodes, dtype=np.int64)] for i in idx)] = True
+    field, inside = np.moveaxis(field, b, -1), np.moveaxis(inside, b, -1)
+    per, n = snap.periodic[b], shape[b]
+    widths = []
+    for line, m in zip(field.reshape(-1, n), inside.reshape(-1, n)):
+        w = 0.0
+        for s, e in runs(m, per):
+            k = (e - s) % n or n
+            if k == n:                  # the whole line: no ends
+                w += n * h[b] if per else (n - 1) * h[b]
+                continue
+            w += (k - 1) * h[b]
+            for end, out in ((s, s - 1), ((e - 1) % n, e)):
+                if per or 0 <= out < n:
+                    f0, f1 = line[end], line[out % n]
+                    w += h[b] * float(np.clip((threshold - f0) / (f1 - f0), 0.0, 1.0)) if f1 > f0 else 0.0
+        widths.append(w)
+    return float(np.mean(widths))
+
+
 def nearest_neighbour_distances(centroids, domain, periodic) -> np.ndarray:
     """Distance from each centroid to the nearest other one, with the minimum-image convention on
     the periodic axes, the centroid's own periodic images included: one region in a periodic box

@@ -226,6 +226,15 @@ def _parser() -> argparse.ArgumentParser:
                          "directory its cavity_size.png again")
     pl.add_argument("--fields", nargs="+", help="field names (default: all but the potentials)")
     pl.add_argument("--times", nargs="+", type=float, help="output times to show (nearest written)")
+
+    me = sub.add_parser("measure", help="measure a finished run's metrics again from its fields",
+                        description="Evaluate the model's metrics again at every output time of each run, "
+                                    "from its fields*.h5 and scene.json, with this tree's code, and replace "
+                                    "them in its summary.json (recorded there as `remeasured`). For a metric "
+                                    "added or mended after the run; a value of a kept metric that comes out "
+                                    "otherwise is named.")
+    me.add_argument("output_dir", type=Path, nargs="+", help="a run's output directory")
+    me.add_argument("--check", action="store_true", help="compare only: write nothing")
     return ap
 
 
@@ -357,6 +366,21 @@ def main(argv=None) -> int:
         return checked_then(check_sweep, lambda: studies.sweep(
             args.sweep, args.set, args.output, args.ranks_per_run, args.quiet))
 
+    if args.command == "measure":
+        from solver import measure
+        code = 0
+        for d in args.output_dir:
+            try:
+                rep = measure.remeasure(d, write=not args.check)
+            except (measure.MeasureError, FileNotFoundError) as e:
+                print(f"error: {e}", file=sys.stderr)
+                return 2
+            changed = ", ".join(f"{k} at {n}" for k, n in sorted(rep["changed"].items())) or "none"
+            print(f"{d}: {rep['measured']} output times; added: {', '.join(rep['added']) or 'none'}; "
+                  f"changed: {changed}" + (f"; not in the fields: t = {rep['unmatched']}" if rep["unmatched"] else "")
+                  + ("" if args.check else "; summary.json updated"))
+            code = max(code, 1 if rep["changed"] else 0)
+        return code
     if args.command == "plot":
         from engine import records
         from solver import plot

@@ -331,12 +331,13 @@ def _pm(mean: float, std: float, digits: int = 3) -> str:
 def markdown_table(table, dim: int, t_final: float) -> str:
     """The table as markdown (cavity_size.md, what the README quotes): per D the members, the first
     cavity, the most cavities and their nearest-neighbour spacing, then at t_final the count, in
-    2D/3D the bands spanning the box and the shape of the cavities with a centroid, the size, the
-    packing and the LSA's fastest-growing wavelength."""
+    2D/3D the bands spanning the box and their width (over the members whose metrics have it),
+    the size, the shape of the cavities with a centroid, the packing and the LSA's fastest-growing
+    wavelength."""
     head = ["D", "members", "first cavity at t", "most cavities", "their nearest-neighbour spacing",
             f"at t = {t_final:g}: cavities"]
     if dim > 1:
-        head += ["bands spanning the box"]
+        head += ["bands spanning the box", "band width"]
     head += ["equivalent diameter" if dim > 1 else "width"]
     if dim > 1:
         head += ["aspect", "circularity"]
@@ -352,7 +353,9 @@ def markdown_table(table, dim: int, t_final: float) -> str:
                  _pm(t["most_cavities_mean"], t["most_cavities_std"]), nb,
                  _pm(t["cavities_mean"], t["cavities_std"])]
         if dim > 1:
-            cells += [f"{round(t['spanning_mean'] * n)} of {n}"]
+            bands, measured = round(t["spanning_mean"] * n), t.get("band_members", 0)
+            cells += [f"{bands} of {n}", "none" if not measured else
+                      _pm(t["band_width_mean"], t["band_width_std"]) + (f" ({measured} measured)" if measured < bands else "")]
         cells += [_pm(t["width_mean"], t["width_std"])]
         if dim > 1:
             centred = t["centred_members"]
@@ -374,7 +377,7 @@ def _centred(m: dict) -> int:
 #: first output with the largest count, unprefixed at the final time
 MEMBER_COLUMNS = ("D", "seed", "status", "steps", "rejected", "wall_time", "formation_t", "formation_cavities",
                   "most_t", "most_cavities", "most_spacing", "t", "cavities", "spacing", "width", "aspect",
-                  "circularity", "spanning", "packing_phi_s")
+                  "circularity", "spanning", "band_width", "packing_phi_s")
 
 
 def member_record(D: float, row: dict, dim: int, summary: dict | None = None) -> dict:
@@ -405,7 +408,8 @@ def member_record(D: float, row: dict, dim: int, summary: dict | None = None) ->
             "most_spacing": spacing(most), "t": end.get("t"), "cavities": end.get("cavities", 0),
             "spacing": spacing(end), "width": factor * end[size_key] if has and size_key in end else None,
             "aspect": shape("cavity_aspect_mean"), "circularity": shape("cavity_circularity_mean"),
-            "spanning": end.get("cavity_spanning", 0), "packing_phi_s": end.get("packing_phi_s")}
+            "spanning": end.get("cavity_spanning", 0), "band_width": end.get("cavity_band_width_mean"),
+            "packing_phi_s": end.get("packing_phi_s")}
 
 
 def _mean_std(values) -> tuple[float, float, int]:
@@ -554,6 +558,9 @@ def cavity_size(D_list, n_members: int, overrides: list[str], outdir: Path | Non
             for key in ("aspect", "circularity", "thickness"):
                 row[f"{key}_mean"], row[f"{key}_std"] = _stats(ms, f"cavity_{key}_mean")
             row["spanning_mean"] = _stats(ms, "cavity_spanning", only_with_cavities=False)[0]
+            # the bands' width between the threshold's crossings, over the members measured with it
+            row["band_width_mean"], row["band_width_std"] = _stats(ms, "cavity_band_width_mean")
+            row["band_members"] = sum(1 for m in ms if m.get("cavity_band_width_mean") is not None)
         # the members the WHOLE_ONLY columns average over (0: those columns' 0.0 is no value)
         row["centred_members"] = sum(1 for m in ms if _centred(m) > 0)
         formed = [m for m in formed if m]

@@ -296,3 +296,58 @@ def test_model_metrics_spanning_and_1d():
                    domain=[[0.0, 1.0]], periodic=[True])
     m1 = metrics(one, scene)
     assert m1["cavities"] == 1 and not any(k in m1 for k in ("cavity_spacing_mean", "cavity_aspects"))
+
+
+def _tent(cells, lengths, axis, centre, slope, cap=0.6):
+    """A periodic Snapshot with phi_s = min(cap, slope * |minimum-image distance to centre along
+    axis|): below the threshold thr on a layer of width exactly 2 thr / slope, and linear between
+    the nodes on each side of it (so the interpolated crossings are exact)."""
+    x, c = grid(cells, lengths)
+    L = lengths[axis]
+    d = x[:, axis] - centre
+    d = d - L * np.round(d / L)
+    return Snapshot(x=x, values={"phi_s": np.minimum(cap, slope * np.abs(d))}, cells=c,
+                    domain=[[0.0, Lj] for Lj in lengths], periodic=[True] * len(cells))
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_a_band_s_width_is_between_the_threshold_s_crossings(axis):
+    """A straight band on the default box's output grid (32 x 32 vertices of a 0.125 box): its
+    width between the crossings of phi_s = 0.05, 0.0187 (4.8 node spacings), for any offset of the
+    band against the nodes; the area's node count says 5 or 6 node rows. A pocket, and a cross
+    winding around both axes, have no layer width (NaN)."""
+    from analysis.snapshot import layer_width
+    thr, width, L = 0.05, 0.0187, 0.125
+    h = L / 32
+    for centre in (0.0611, 0.0625, 0.0631, 0.1249, 0.0003):
+        snap = _tent((32, 32), (L, L), 1 - axis, centre, 2 * thr / width)
+        [nodes] = regions(snap, snap.values["phi_s"] < thr)
+        [s] = region_shapes(snap, [nodes])
+        assert s["spanning"] and s["wraps"][axis] and not s["wraps"][1 - axis]
+        assert layer_width(snap, "phi_s", thr, nodes, s["wraps"]) == pytest.approx(width, abs=1e-12)
+        rows = s["size"] / (L * h)
+        assert rows in (4, 5) and abs(rows * h - width) > 0.05 * h
+    pocket = snapshot(disc((0.5, 0.5), 0.1))
+    [nodes] = regions(pocket, pocket.values["phi_s"] < thr)
+    assert np.isnan(layer_width(pocket, "phi_s", thr, nodes, region_shapes(pocket, [nodes])[0]["wraps"]))
+    cross = snapshot(lambda x: (np.abs(x[:, 0] - 0.5) < 0.05) | (np.abs(x[:, 1] - 0.5) < 0.05))
+    [nodes] = regions(cross, cross.values["phi_s"] < thr)
+    [s] = region_shapes(cross, [nodes])
+    assert s["wraps"] == [True, True] and np.isnan(layer_width(cross, "phi_s", thr, nodes, s["wraps"]))
+
+
+def test_a_slab_s_width_in_3d_and_the_model_s_metric():
+    """In 3D a slab (winding around two axes) has the width between its crossings too; the model's
+    metrics give the bands' mean width as cavity_band_width_mean, and None with no band."""
+    from analysis.snapshot import layer_width
+    from forms.models.three_phase_poromechanics import metrics
+    snap = _tent((8, 8, 16), (1.0, 1.0, 1.0), 2, 0.43, 2 * 0.05 / 0.21)
+    [nodes] = regions(snap, snap.values["phi_s"] < 0.05)
+    [s] = region_shapes(snap, [nodes])
+    assert s["wraps"] == [True, True, False]
+    assert layer_width(snap, "phi_s", 0.05, nodes, s["wraps"]) == pytest.approx(0.21, abs=1e-12)
+    scene = types.SimpleNamespace(metrics={"threshold": 0.05})
+    band = _tent((32, 32), (0.125, 0.125), 0, 0.0611, 2 * 0.05 / 0.0187)
+    m = metrics(band, scene)
+    assert m["cavity_spanning"] == 1 and m["cavity_band_width_mean"] == pytest.approx(0.0187, abs=1e-12)
+    assert metrics(snapshot(disc((0.5, 0.5), 0.1)), scene)["cavity_band_width_mean"] is None

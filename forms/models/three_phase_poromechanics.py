@@ -55,7 +55,8 @@ import dataclasses
 import numpy as np
 import ufl
 
-from analysis.snapshot import extrema, identify_periodic, nearest_neighbour_distances, region_shapes, regions
+from analysis.snapshot import (extrema, identify_periodic, layer_width, nearest_neighbour_distances, region_shapes,
+                               regions)
 from forms import energy, eulerian
 from forms.gradient_flow import darcy_fluxes, exchange_potentials, lumped, weak_derivative
 from forms.models.base import Forms, Model
@@ -139,7 +140,9 @@ def metrics(snap, scene):
     (analysis.snapshot.region_shapes): per cavity the centroid and aspect ratio (None for a cavity
     spanning the periodic box), the number spanning it, and over the others the mean aspect
     ratio, circularity, thickness (the minor diameter of the moment ellipse) and
-    nearest-neighbour centroid distance (minimum image; one cavity: the box length); 0.0 for a mean over no cavities."""
+    nearest-neighbour centroid distance (minimum image; one cavity: the box length); 0.0 for a mean over no cavities.
+    Over the cavities that are layers (a band spanning a 2D box, a slab in 3D) their mean width
+    between the crossings of the threshold (analysis.snapshot.layer_width; None without a layer)."""
     phi_s = snap.values["phi_s"]
     cav = phi_s < scene.metrics["threshold"]
     regs = regions(snap, cav)
@@ -159,7 +162,10 @@ def metrics(snap, scene):
         whole = [s for s in shapes if not s["spanning"]]
         nn = nearest_neighbour_distances([s["centroid"] for s in whole], snap.domain, snap.periodic)
         nn = nn[np.isfinite(nn)]
+        layers = [w for w in (layer_width(snap, "phi_s", scene.metrics["threshold"], nodes, s["wraps"])
+                              for nodes, s in zip(regs, shapes) if s["spanning"]) if np.isfinite(w)]
         out.update({
+            "cavity_band_width_mean": float(np.mean(layers)) if layers else None,
             "cavity_aspect_mean": float(np.mean([s["aspect"] for s in whole])) if whole else 0.0,
             "cavity_circularity_mean": float(np.mean([s["circularity"] for s in whole])) if whole else 0.0,
             "cavity_thickness_mean": float(np.mean([s["thickness"] for s in whole])) if whole else 0.0,
