@@ -26,16 +26,15 @@ class MeasureError(RuntimeError):
     pass
 
 
-def snapshots(outdir: Path, names):
-    """(t, Snapshot) per output time of the run in outdir, from its fields*.h5: the nodes as
-    written (nD: with the cells; 1D: sorted, a periodic interval's end point dropped, as the run's
-    own snapshots are)."""
+def snapshots(outdir: Path, names, sc):
+    """(t, Snapshot) per output time of the run in outdir (its scene sc), from its fields*.h5: the
+    nodes as written (nD: with the cells; 1D: sorted, a periodic interval's end point dropped, as
+    the run's own snapshots are)."""
     data = {n: fields.read(outdir, n, with_cells=True) for n in names}
     times, x, _, cells = data[names[0]]
     for n, (t, *_rest) in data.items():
         if not np.array_equal(t, times):
             raise MeasureError(f"{outdir}: field {n} is written at other times than {names[0]}")
-    sc = load_scene(outdir)
     box, per = [list(a) for a in meshes.axes(sc.mesh)], list(meshes.periodic(sc.mesh))
     if x.ndim == 1:
         keep = slice(0, x.size - 1 if per[0] else x.size)
@@ -78,10 +77,10 @@ def remeasure(outdir: Path, write: bool = True) -> dict:
         raise MeasureError(f"{outdir}: no summary.json (not a run's output directory)")
     model = MODELS[summary["model"]]
     sc = load_scene(outdir)
-    names = [n for n in fields.names(outdir)]
+    names = fields.names(outdir)
     if not names:
         raise MeasureError(f"{outdir}: no fields written (fields*.h5)")
-    new = {round(t, 14): {**model.metrics(snap, sc), "t": t} for t, snap in snapshots(outdir, names)}
+    new = {round(t, 14): {**model.metrics(snap, sc), "t": t} for t, snap in snapshots(outdir, names, sc)}
     old = summary.get("metrics") or []
     changed, added, unmatched, out = {}, set(), [], []
     for m in old:
