@@ -36,14 +36,11 @@ def snapshots(outdir: Path, names, sc):
         if not np.array_equal(t, times):
             raise MeasureError(f"{outdir}: field {n} is written at other times than {names[0]}")
     box, per = [list(a) for a in meshes.axes(sc.mesh)], list(meshes.periodic(sc.mesh))
-    if x.ndim == 1:
-        keep = slice(0, x.size - 1 if per[0] else x.size)
-        for k, t in enumerate(times):
-            yield float(t), Snapshot(x=x[keep, None], values={n: d[2][k][keep] for n, d in data.items()},
-                                     cells=None, domain=box, periodic=per)
-        return
+    one = x.ndim == 1
+    keep = slice(0, x.size - 1 if one and per[0] else None)
+    xs, cells = (x[keep, None], None) if one else (x, cells)
     for k, t in enumerate(times):
-        yield float(t), Snapshot(x=x, values={n: d[2][k] for n, d in data.items()}, cells=cells,
+        yield float(t), Snapshot(x=xs, values={n: d[2][k][keep] for n, d in data.items()}, cells=cells,
                                  domain=box, periodic=per)
 
 
